@@ -7,6 +7,8 @@ Command addDatabaseCommand(CLI::App& app);
 Command addRenderCommand(CLI::App& app);
 Command addInfoCommand(CLI::App& app);
 Command addReplayCommand(CLI::App& app);
+Command addTrainCommand(CLI::App& app);
+Command addEvalCommand(CLI::App& app);
 
 namespace {
 std::vector<Command>& commands() {
@@ -19,6 +21,8 @@ void registerCommands(CLI::App& app) {
   commands().push_back(addDatabaseCommand(app));
   commands().push_back(addRenderCommand(app));
   commands().push_back(addReplayCommand(app));
+  commands().push_back(addTrainCommand(app));
+  commands().push_back(addEvalCommand(app));
   commands().push_back(addInfoCommand(app));
 }
 

@@ -6,6 +6,9 @@
 #   EMBODY_CACHE  cache directory (default ~/.cache/embody)
 #   EMBODY_BUILD  build directory (default <repo>/build)
 #   EMBODY_SANITIZE=1  also build the ASan+UBSan tree in <build>-asan
+# Finally it builds the default database and models once into <cache>/models (rebuilt
+# only when the model or synthetic-world sources change): 60 subjects, the last 10 held
+# out of training for `embody eval model`.
 set -euo pipefail
 
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -72,5 +75,32 @@ if [ "${EMBODY_SANITIZE:-0}" = 1 ]; then
   cmake -S "$repo" -B "$build-asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEMBODY_SANITIZE=ON \
     -DEMBODY_BUILD_BENCH=OFF > /dev/null
   cmake --build "$build-asan" -j"$(nproc)"
+fi
+
+# The default database and models: rest + 37 MakeHuman poses, plus 40 CMU frames where
+# the developers' shared motion capture is present. The key is a hash of the sources
+# they come from and the recipe, so a changed model rebuilds and an unchanged one is
+# reused (the sanitizer run reuses the release tree's).
+step "Default database and models ($cache/models)"
+models="$cache/models"
+mocap="$repo/../shared/data/mocap"
+poses=38
+[ -d "$mocap" ] && poses=78
+recipe="database --subjects 60 --poses $poses --seed 1; train --hold-out 10"
+key=$( (cd "$repo" && find model synth apps -type f \( -name '*.cc' -o -name '*.h' \) | sort | xargs sha1sum;
+        echo "$recipe") | sha1sum | cut -d' ' -f1)
+if [ -f "$models/key" ] && [ "$(cat "$models/key")" = "$key" ] && [ -f "$models/default.embodymd" ] \
+   && [ -f "$models/seed.embodymd" ]; then
+  echo "up to date"
+else
+  mkdir -p "$models"
+  rm -f "$models/key"
+  embody="$build/apps/embody"
+  "$embody" database --subjects 60 --poses "$poses" --seed 1 --out "$models/default.embodydb" > /dev/null
+  echo "database: 60 subjects x $poses poses"
+  "$embody" train --database "$models/default.embodydb" --hold-out 10 --out "$models/default.embodymd"
+  "$embody" train --database "$models/default.embodydb" --hold-out 10 --out "$models/seed.embodymd" \
+    --shape seed-mean --pose-frame full --pose-space global-pca
+  echo "$key" > "$models/key"
 fi
 echo "ready: $build/apps/embody"

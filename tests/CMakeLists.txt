@@ -11,7 +11,7 @@ endforeach()
 # recording, and a clear error for a missing file.
 add_test(NAME apps_version COMMAND embody --version)
 set_tests_properties(apps_version PROPERTIES PASS_REGULAR_EXPRESSION "^embody ${PROJECT_VERSION}")
-foreach(sub database render replay info)
+foreach(sub database render replay info train)
   add_test(NAME apps_help_${sub} COMMAND embody ${sub} --help)
   set_tests_properties(apps_help_${sub} PROPERTIES PASS_REGULAR_EXPRESSION "Usage:.*${sub}")
 endforeach()
@@ -19,6 +19,13 @@ add_test(NAME apps_replay_bundled
   COMMAND embody replay ${PROJECT_SOURCE_DIR}/recordings/walk_side.json --json --quiet)
 set_tests_properties(apps_replay_bundled PROPERTIES
   PASS_REGULAR_EXPRESSION "\"frames\":75.*\"silhouette_status\":\\{\"ok\":75\\}")
+add_test(NAME apps_help_eval_model COMMAND embody eval model --help)
+set_tests_properties(apps_help_eval_model PROPERTIES PASS_REGULAR_EXPRESSION "Usage:.*model.*--json")
+add_test(NAME apps_train_missing_database COMMAND embody train --database /nonexistent/db.embodydb --out x.embodymd)
+set_tests_properties(apps_train_missing_database PROPERTIES
+  PASS_REGULAR_EXPRESSION "error: .*/nonexistent/db.embodydb")
+add_test(NAME apps_eval_missing_model COMMAND embody eval model --model /nonexistent/m.embodymd)
+set_tests_properties(apps_eval_missing_model PROPERTIES PASS_REGULAR_EXPRESSION "error: .*/nonexistent/m.embodymd")
 add_test(NAME apps_replay_missing COMMAND embody replay /nonexistent/clip.json)
 set_tests_properties(apps_replay_missing PROPERTIES WILL_FAIL TRUE)
 add_test(NAME apps_replay_missing_message COMMAND embody replay /nonexistent/clip.json)

@@ -1,0 +1,174 @@
+// `embody eval model`: reconstruction, pose transfer and synthesis time of a bilinear
+// model on subjects held out of its training (synth/model_evaluation.h), next to the
+// seed's formulation; `--variants` trains every variant on the same subjects and prints
+// the table of README.md.
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+
+#include "apps/commands.h"
+#include "apps/progress.h"
+#include "apps/shared_data.h"
+#include "model/bilinear_model.h"
+#include "model/database.h"
+#include "model/error.h"
+#include "model/makehuman.h"
+#include "model/paths.h"
+#include "synth/model_evaluation.h"
+
+namespace embody::apps {
+namespace {
+
+nlohmann::json errorsJson(const ModelEvaluation& e) {
+  return {{"reconstruction_mm_seen", e.reconstruction_seen.mean_mm},
+          {"transfer_mm_seen", e.transfer_seen.mean_mm},
+          {"reconstruction_mm_novel", e.reconstruction_novel.mean_mm},
+          {"transfer_mm_novel", e.transfer_novel.mean_mm}};
+}
+
+nlohmann::json statsJson(const ErrorStats& s) {
+  return {{"mean_mm", s.mean_mm}, {"p95_mm", s.p95_mm}, {"meshes", s.meshes}};
+}
+
+BilinearOptions seedFormulation(const BilinearOptions& like) {
+  BilinearOptions o = like;
+  o.shape_definition = ShapeDefinition::kSeedMean;
+  o.pose_frame = PoseFrame::kFull;
+  o.pose_space = PoseSpace::kGlobalPca;
+  return o;
+}
+
+std::string variantName(const BilinearOptions& o) {
+  return std::string(shapeDefinitionName(o.shape_definition)) + " / " + poseFrameName(o.pose_frame) + " / " +
+         poseSpaceName(o.pose_space);
+}
+
+void printRow(const std::string& name, const ModelEvaluation& e, bool mark) {
+  std::printf("| %s%s | %.1f (%.1f) | %.1f (%.1f) | %.1f (%.1f) | %.1f (%.1f) |\n", name.c_str(),
+              mark ? " **(default)**" : "", e.reconstruction_seen.mean_mm, e.reconstruction_seen.p95_mm,
+              e.transfer_seen.mean_mm, e.transfer_seen.p95_mm, e.reconstruction_novel.mean_mm,
+              e.reconstruction_novel.p95_mm, e.transfer_novel.mean_mm, e.transfer_novel.p95_mm);
+}
+
+}  // namespace
+
+Command addEvalCommand(CLI::App& app) {
+  auto* eval = app.add_subcommand("eval", "Measure embody's parts against the synthetic world's ground truth");
+  eval->require_subcommand(1);
+  auto* sub = eval->add_subcommand("model", "Reconstruction and pose transfer of a bilinear model on held-out subjects");
+  struct Args {
+    std::string model = defaultModelPath().string();
+    std::string seed_model = defaultSeedModelPath().string();
+    std::string database = defaultDatabasePath().string();
+    std::string mocap = defaultSharedData("mocap").string();
+    EvaluationOptions options;
+    bool variants = false, json = false, quiet = false;
+  };
+  auto args = std::make_shared<Args>();
+  sub->add_option("--model", args->model, "Model file (.embodymd)")->capture_default_str();
+  sub->add_option("--seed-model", args->seed_model,
+                  "The seed's formulation trained on the same subjects (trained here when the file is absent)")
+      ->capture_default_str();
+  sub->add_option("--database", args->database, "The database the model was trained from")->capture_default_str();
+  sub->add_option("--mocap", args->mocap, "Directory holding the held-out CMU clip")->capture_default_str();
+  sub->add_option("--held-out-clip", args->options.held_out_clip)->capture_default_str();
+  sub->add_option("--seen-poses", args->options.seen_poses_per_subject, "Database poses per held-out subject")
+      ->capture_default_str();
+  sub->add_option("--clip-frames", args->options.novel_clip_frames, "Frames of the held-out clip")->capture_default_str();
+  sub->add_option("--jitter-poses", args->options.novel_jitter_poses, "MakeHuman poses with fresh variation")
+      ->capture_default_str();
+  sub->add_flag("--variants", args->variants,
+                "Train every variant (shape x pose frame x pose space) on the model's training subjects and print the table");
+  sub->add_flag("--json", args->json, "Print the figures as one JSON object on the last line");
+  sub->add_flag("--quiet", args->quiet, "No progress bar");
+  Command command;
+  command.app = sub;
+  command.run = [args] {
+    const BilinearModel model = BilinearModel::load(args->model);
+    const Database db = readDatabase(args->database);
+    const MakehumanData data = MakehumanData::load(makehumanDir());
+    EvaluationOptions options = args->options;
+    options.mocap_dir = existingOrEmpty(args->mocap);
+    ProgressBar bar(!args->quiet);
+    const auto progress = [&](const char* stage, int done, int total) { bar.update(stage, done, total); };
+    // The training subjects as database indices, for training other variants alike.
+    std::vector<int> training;
+    for (int id : model.trainingSubjects()) {
+      for (int j = 0; j < static_cast<int>(db.header.subjects.size()); ++j) {
+        if (db.header.subjects[j].id == id) training.push_back(j);
+      }
+    }
+    const auto train = [&](const BilinearOptions& o) { return BilinearModel::learn(db, o, training, progress); };
+
+    const ModelEvaluation ours = evaluateModel(data, db, model, options, progress);
+    BilinearModel seed;
+    if (std::filesystem::exists(args->seed_model)) {
+      seed = BilinearModel::load(args->seed_model);
+      if (seed.trainingSubjects() != model.trainingSubjects()) {
+        throw Error("eval model: " + args->seed_model + " was trained on other subjects than " + args->model);
+      }
+    } else {
+      seed = train(seedFormulation(model.options()));
+    }
+    const ModelEvaluation seeds = evaluateModel(data, db, seed, options, progress);
+
+    std::printf("held-out subjects: %zu of %zu (database %s); novel poses: %zu\n", ours.held_out.size(),
+                db.header.subjects.size(), args->database.c_str(), ours.novel_poses.size());
+    std::printf("mean vertex error, mm (95th percentile)\n");
+    std::printf("| variant (shape / pose frame / pose space) | reconstruction, seen | transfer, seen | "
+                "reconstruction, novel | transfer, novel |\n|---|---|---|---|---|\n");
+    printRow(variantName(model.options()), ours, true);
+    if (args->variants) {
+      for (ShapeDefinition s : {ShapeDefinition::kReferencePose, ShapeDefinition::kSeedMean}) {
+        for (PoseFrame f : {PoseFrame::kDeformationOnly, PoseFrame::kNone, PoseFrame::kFull}) {
+          for (PoseSpace p : {PoseSpace::kPartPca, PoseSpace::kGlobalPca}) {
+            BilinearOptions o = model.options();
+            o.shape_definition = s, o.pose_frame = f, o.pose_space = p;
+            if (variantName(o) == variantName(model.options())) continue;
+            if (variantName(o) == variantName(seed.options())) continue;
+            printRow(variantName(o), evaluateModel(data, db, train(o), options, progress), false);
+          }
+        }
+      }
+    }
+    printRow(variantName(seed.options()) + " (the seed's)", seeds, false);
+    std::printf("| vertex offset B_rest + (A_posed - A_rest) | | %.1f (%.1f) | | %.1f (%.1f) |\n",
+                ours.offset_transfer_seen.mean_mm, ours.offset_transfer_seen.p95_mm,
+                ours.offset_transfer_novel.mean_mm, ours.offset_transfer_novel.p95_mm);
+    std::printf("synthesis %.3f ms (known body, new pose), %.3f ms (new body); projection %.1f ms\n",
+                ours.synthesis_ms, ours.synthesis_new_shape_ms, ours.projection_ms);
+    if (args->json) {
+      nlohmann::json j = errorsJson(ours);
+      j["offset_transfer_mm_novel"] = ours.offset_transfer_novel.mean_mm;
+      j["offset_transfer_mm_seen"] = ours.offset_transfer_seen.mean_mm;
+      j["seed_formulation"] = errorsJson(seeds);
+      j["detail"] = {{"reconstruction_seen", statsJson(ours.reconstruction_seen)},
+                     {"transfer_seen", statsJson(ours.transfer_seen)},
+                     {"reconstruction_novel", statsJson(ours.reconstruction_novel)},
+                     {"transfer_novel", statsJson(ours.transfer_novel)},
+                     {"offset_transfer_novel", statsJson(ours.offset_transfer_novel)}};
+      j["synthesis_ms"] = ours.synthesis_ms;
+      j["synthesis_new_shape_ms"] = ours.synthesis_new_shape_ms;
+      j["projection_ms"] = ours.projection_ms;
+      nlohmann::json held_out = nlohmann::json::array();
+      for (int i : ours.held_out) held_out.push_back(db.header.subjects[i].id);
+      j["held_out"] = {{"subjects", held_out},
+                       {"training_subjects", model.trainingSubjects().size()},
+                       {"clip", options.mocap_dir.empty() ? "" : options.held_out_clip},
+                       {"novel_poses", ours.novel_poses}};
+      j["model"] = {{"shape_definition", shapeDefinitionName(model.options().shape_definition)},
+                    {"pose_frame", poseFrameName(model.options().pose_frame)},
+                    {"pose_space", poseSpaceName(model.options().pose_space)},
+                    {"parts", model.partCount()},
+                    {"pose_components", model.poseComponentCount()},
+                    {"shape_components", model.shapeComponentCount()}};
+      std::printf("%s\n", j.dump().c_str());
+    }
+    return 0;
+  };
+  return command;
+}
+
+}  // namespace embody::apps

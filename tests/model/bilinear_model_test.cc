@@ -1,0 +1,567 @@
+// The bilinear pose/shape model (model/bilinear_model.h) and its helpers (model/pca.h,
+// model/parts.h). A small database (8 subjects x 12 poses, tracking resolution) is built
+// once per program from the MakeHuman data; subject 7 is held out of training. Checked:
+// projection and rebuild of a training mesh, the rest pose in the pose space, shape and
+// pose separating (pose transfer beats the vertex-offset baseline), 30 % missing pairs
+// and a subject without the rest pose, every variant, the file format and its errors,
+// wrong topologies, and that synthesis allocates nothing once sized.
+#include "model/bilinear_model.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "model/body.h"
+#include "model/database.h"
+#include "model/error.h"
+#include "model/parts.h"
+#include "model/pca.h"
+#include "synth/database_builder.h"
+#include "synth/shape_json.h"
+#include "tests/test_data.h"
+
+// Counting allocations: malloc (which operator new and Eigen call) is interposed in this
+// test program, counting while g_count_allocations is set. glibc only, and not under
+// AddressSanitizer, which owns malloc itself.
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
+#define EMBODY_COUNT_ALLOCATIONS 1
+namespace {
+std::atomic<bool> g_count_allocations{false};
+std::atomic<long> g_allocations{0};
+}  // namespace
+extern "C" void* __libc_malloc(size_t size);
+extern "C" void* malloc(size_t size) {
+  if (g_count_allocations.load(std::memory_order_relaxed)) ++g_allocations;
+  return __libc_malloc(size);
+}
+#endif
+
+namespace embody {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kSubjects = 8, kPoses = 12, kHeldOut = 7;
+
+// Mean vertex distance after removing each mesh's mean, mm.
+double meanErrorMm(const Vertices& a, const Vertices& b) {
+  const Eigen::RowVector3d ca = a.colwise().mean(), cb = b.colwise().mean();
+  double sum = 0;
+  for (Eigen::Index i = 0; i < a.rows(); ++i) sum += ((a.row(i) - ca) - (b.row(i) - cb)).norm();
+  return 1000 * sum / a.rows();
+}
+
+DatabaseOptions smallDatabase(double drop) {
+  DatabaseOptions o;
+  o.subjects = kSubjects;
+  o.poses = kPoses;
+  o.seed = 1;
+  o.drop_fraction = drop;
+  return o;
+}
+
+// The shared databases and the default model, built on first use.
+struct World {
+  Database db, dropped;
+  std::vector<int> train;  // 0..6
+  BilinearModel model;     // default options, trained on `train` of db
+  fs::path dir;
+};
+
+const World& world() {
+  static const World* w = [] {
+    auto* world = new World;
+    world->dir = testing::scratchDir();
+    buildDatabase(testing::makehuman(), smallDatabase(0.0), world->dir / "db.embodydb");
+    buildDatabase(testing::makehuman(), smallDatabase(0.3), world->dir / "dropped.embodydb");
+    world->db = readDatabase(world->dir / "db.embodydb");
+    world->dropped = readDatabase(world->dir / "dropped.embodydb");
+    for (int j = 0; j < kSubjects; ++j) {
+      if (j != kHeldOut) world->train.push_back(j);
+    }
+    world->model = BilinearModel::learn(world->db, BilinearOptions{}, world->train);
+    return world;
+  }();
+  return *w;
+}
+
+// Subject j's exact mesh in the given bone rotations (the database's ground truth).
+Vertices skinnedSubject(const Database& db, int j,
+                        const std::vector<Eigen::Quaterniond>& rotations) {
+  const MakehumanData& data = testing::makehuman();
+  const ShapedBody body = shapeBody(
+      data, shapeFromJson(nlohmann::json::parse(db.header.subjects[j].parameters_json), "subject"));
+  const int V = db.header.vertex_count;
+  Vertices rest(V, 3), posed;
+  for (int v = 0; v < V; ++v) rest.row(v) = body.rest_vertices.row(db.header.full_vertex[v]);
+  BodyPose pose = BodyPose::rest(data.skeleton);
+  pose.bone_rotations = rotations;
+  skinPoints(rest, selectSkin(data.mesh.skin, db.header.full_vertex),
+             skinningTransforms(data.skeleton, body.joint_rest, pose), posed);
+  return posed;
+}
+
+double reconstructionMm(const BilinearModel& model, const Vertices& mesh) {
+  ShapeCoefficients x;
+  PoseCoefficients y;
+  Eigen::Isometry3d G;
+  model.project(mesh, x, y, &G);
+  Vertices out;
+  model.synthesize(x, y, G, out);
+  return meanErrorMm(out, mesh);
+}
+
+// Pose transfer from subject a (pose p) onto subject b of `db`, against b's exact mesh
+// in a's bone rotations; also the vertex-offset baseline b_rest + (a_p - a_rest).
+void transferMm(const BilinearModel& model, const Database& db, int a, int b, int p,
+                double& model_mm, double& offset_mm) {
+  ShapeCoefficients xa, xb;
+  PoseCoefficients ya, yb;
+  Eigen::Isometry3d G;
+  model.project(db.meshes[b][0], xb, yb);
+  model.project(db.meshes[a][p], xa, ya, &G);
+  Vertices out;
+  model.synthesize(xb, ya, G, out);
+  const Vertices truth = skinnedSubject(db, b, db.poses[a][p]);
+  model_mm = meanErrorMm(out, truth);
+  offset_mm = meanErrorMm(db.meshes[b][0] + (db.meshes[a][p] - db.meshes[a][0]), truth);
+}
+
+TEST(BilinearModelTest, TrainingMeshProjectsAndRebuilds) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const BilinearModel& model = w.model;
+  EXPECT_EQ(model.vertexCount(), w.db.header.vertex_count);
+  EXPECT_EQ(model.triangleCount(), w.db.header.triangles.rows());
+  EXPECT_GT(model.partCount(), 10);
+  EXPECT_GT(model.poseExplainedVariance(), 0.9);
+  EXPECT_GT(model.shapeExplainedVariance(), 0.99);  // 7 subjects, 6 components: all of it
+  for (int p : {1, 5, 11}) {
+    ShapeCoefficients x;
+    PoseCoefficients y;
+    Eigen::Isometry3d G;
+    const int iterations = model.project(w.db.meshes[2][p], x, y, &G);
+    EXPECT_LT(iterations, 30) << w.db.header.pose_names[p];
+    Vertices out;
+    model.synthesize(x, y, G, out);
+    EXPECT_LT(meanErrorMm(out, w.db.meshes[2][p]), 5.0) << w.db.header.pose_names[p];
+    // The translation is the mesh's mean vertex.
+    EXPECT_LT((out.colwise().mean() - w.db.meshes[2][p].colwise().mean()).norm(), 1e-9);
+  }
+  // A held-out subject in a database pose: a few mm (no exact fit expected).
+  EXPECT_LT(reconstructionMm(model, w.db.meshes[kHeldOut][3]), 12.0);
+}
+
+TEST(BilinearModelTest, RestPoseIsInThePoseSpace) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const BilinearModel& model = w.model;
+  EXPECT_TRUE(model.restPose().y.isZero());
+  EXPECT_TRUE(model.meanShape().x.isZero());
+  EXPECT_EQ(model.restPose().y.size(), model.poseComponentCount());
+  Vertices out;
+  model.synthesize(model.meanShape(), model.restPose(), out);
+  // The template is the training subjects' mean rest mesh.
+  EXPECT_LT(meanErrorMm(out, model.templateVertices()), 4.0);
+  // A subject's own rest mesh from its shape alone.
+  for (int j : {0, kHeldOut}) {
+    ShapeCoefficients x;
+    model.projectShape(w.db.meshes[j][0], model.restPose(), x);
+    model.synthesize(x, model.restPose(), out);
+    EXPECT_LT(meanErrorMm(out, w.db.meshes[j][0]), j == kHeldOut ? 6.0 : 1.0) << "subject " << j;
+  }
+}
+
+TEST(BilinearModelTest, ShapeAndPoseSeparate) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  double model_sum = 0, offset_sum = 0;
+  int n = 0;
+  for (int a : {0, 3}) {
+    for (int p : {2, 6, 9}) {
+      double model_mm, offset_mm;
+      transferMm(w.model, w.db, a, kHeldOut, p, model_mm, offset_mm);
+      EXPECT_LT(model_mm, offset_mm) << "subject " << a << " pose " << w.db.header.pose_names[p];
+      model_sum += model_mm;
+      offset_sum += offset_mm;
+      ++n;
+    }
+  }
+  std::cout << "transfer to the held-out subject: model " << model_sum / n
+            << " mm, offset baseline " << offset_sum / n << " mm\n";
+  EXPECT_LT(model_sum, 0.75 * offset_sum);
+}
+
+TEST(BilinearModelTest, MissingPairsDegradeGracefully) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  Database dropped = w.dropped;
+  // Make sure at least one training subject lacks the rest pose (the robust estimate).
+  dropped.header.present[2][0] = 0;
+  dropped.meshes[2][0].resize(0, 3);
+  int missing = 0;
+  for (int j : w.train) {
+    for (int p = 0; p < kPoses; ++p) missing += !dropped.header.present[j][p];
+  }
+  EXPECT_GT(missing, 15);  // about 30 % of 84
+  const BilinearModel model = BilinearModel::learn(dropped, BilinearOptions{}, w.train);
+  // The held-out subject (complete in `db`), full and dropped training, same meshes.
+  double full = 0, partial = 0;
+  for (int p : {1, 4, 8, 10}) {
+    full += reconstructionMm(w.model, w.db.meshes[kHeldOut][p]) / 4;
+    partial += reconstructionMm(model, w.db.meshes[kHeldOut][p]) / 4;
+  }
+  std::cout << "held-out reconstruction: complete database " << full << " mm, 30 % dropped "
+            << partial << " mm\n";
+  EXPECT_LT(partial, 1.5 * full + 2.0);
+  // The subject without its rest mesh: its estimated shape rebuilds the true rest mesh.
+  ShapeCoefficients x;
+  model.projectShape(w.db.meshes[2][0], model.restPose(), x);
+  Vertices out;
+  model.synthesize(x, model.restPose(), out);
+  const double rest_mm = meanErrorMm(out, w.db.meshes[2][0]);
+  std::cout << "rest mesh of the subject whose rest was dropped, from its estimated shape: "
+            << rest_mm << " mm\n";
+  EXPECT_LT(rest_mm, 4.0);
+  // Transfer still beats the offset baseline.
+  double model_mm, offset_mm;
+  transferMm(model, w.db, 0, kHeldOut, 6, model_mm, offset_mm);
+  EXPECT_LT(model_mm, offset_mm);
+}
+
+TEST(BilinearModelTest, EveryVariantLearnsAndSynthesizes) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  for (ShapeDefinition sd : {ShapeDefinition::kSeedMean, ShapeDefinition::kReferencePose}) {
+    for (PoseFrame pf : {PoseFrame::kFull, PoseFrame::kDeformationOnly, PoseFrame::kNone}) {
+      for (PoseSpace ps : {PoseSpace::kGlobalPca, PoseSpace::kPartPca}) {
+        BilinearOptions o;
+        o.shape_definition = sd;
+        o.pose_frame = pf;
+        o.pose_space = ps;
+        const std::string name = std::string(shapeDefinitionName(sd)) + "/" + poseFrameName(pf) +
+                                 "/" + poseSpaceName(ps);
+        const BilinearModel model = BilinearModel::learn(w.db, o, w.train);
+        EXPECT_EQ(model.partCount() == 1, ps == PoseSpace::kGlobalPca) << name;
+        Vertices out;
+        model.synthesize(model.meanShape(), model.restPose(), out);
+        ASSERT_TRUE(out.allFinite()) << name;
+        EXPECT_LT(meanErrorMm(out, model.templateVertices()), 15.0) << name;
+        // A training mesh rebuilds (the global PCA keeps 40 of 84 samples' dimensions).
+        EXPECT_LT(reconstructionMm(model, w.db.meshes[1][7]),
+                  ps == PoseSpace::kGlobalPca ? 20.0 : 8.0)
+            << name;
+      }
+    }
+  }
+}
+
+TEST(BilinearModelTest, SaveLoadRoundTripIsExact) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const fs::path file = testing::scratchDir() / "model.embodymd";
+  w.model.save(file);
+  const BilinearModel loaded = BilinearModel::load(file);
+  EXPECT_EQ(loaded.vertexCount(), w.model.vertexCount());
+  EXPECT_EQ(loaded.triangleParts(), w.model.triangleParts());
+  EXPECT_EQ(loaded.poseNames(), w.db.header.pose_names);
+  EXPECT_EQ(loaded.boneNames(), w.db.header.bone_names);
+  EXPECT_EQ(loaded.fullVertex(), w.db.header.full_vertex);
+  EXPECT_EQ(loaded.trainingSubjects().size(), w.train.size());
+  EXPECT_EQ(loaded.markers().head_top, w.model.markers().head_top);
+  EXPECT_EQ(loaded.options().parts, w.model.options().parts);
+  EXPECT_DOUBLE_EQ(loaded.poseExplainedVariance(), w.model.poseExplainedVariance());
+  ShapeCoefficients x;
+  PoseCoefficients y;
+  Eigen::Isometry3d G;
+  w.model.project(w.db.meshes[4][5], x, y, &G);
+  Vertices a, b;
+  w.model.synthesize(x, y, G, a);
+  loaded.synthesize(x, y, G, b);
+  EXPECT_EQ(a, b);  // bit-identical
+  ShapeCoefficients x2;
+  PoseCoefficients y2;
+  loaded.project(w.db.meshes[4][5], x2, y2);
+  EXPECT_EQ(x.x, x2.x);
+  EXPECT_EQ(y.y, y2.y);
+}
+
+// Expects load(file) to throw an embody::Error whose message names the file and
+// contains `what`.
+void expectLoadError(const fs::path& file, const std::string& what) {
+  try {
+    BilinearModel::load(file);
+    ADD_FAILURE() << "no error for " << file << " (" << what << ")";
+  } catch (const Error& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find(file.string()), std::string::npos) << message;
+    EXPECT_NE(message.find(what), std::string::npos) << message;
+  }
+}
+
+TEST(BilinearModelTest, BadModelFilesGiveClearErrors) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const fs::path dir = testing::scratchDir();
+  w.model.save(dir / "good.embodymd");
+  std::string bytes;
+  {
+    std::ifstream in(dir / "good.embodymd", std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const auto write = [&](const std::string& name, const std::string& content) {
+    std::ofstream(dir / name, std::ios::binary) << content;
+    return dir / name;
+  };
+  std::string magic = bytes;
+  magic[0] = 'X';
+  expectLoadError(write("magic.embodymd", magic), "magic");
+  std::string version = bytes;
+  version[8] = 2;  // uint32 version, little-endian
+  expectLoadError(write("version.embodymd", version), "version 2");
+  expectLoadError(write("truncated.embodymd", bytes.substr(0, bytes.size() / 2)), "truncated");
+  expectLoadError(write("tiny.embodymd", bytes.substr(0, 10)), "truncated");
+  std::string corrupt = bytes;
+  corrupt[bytes.size() / 2] ^= 0x5a;
+  expectLoadError(write("corrupt.embodymd", corrupt), "corrupt");
+  expectLoadError(write("long.embodymd", bytes + "extra"), "unexpected bytes");
+  expectLoadError(dir / "missing.embodymd", "cannot open");
+}
+
+TEST(BilinearModelTest, WrongTopologyMeshIsRejected) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const int V = w.model.vertexCount();
+  const Vertices wrong = Vertices::Zero(V + 5, 3);
+  ShapeCoefficients x;
+  PoseCoefficients y;
+  try {
+    w.model.project(wrong, x, y);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find(std::to_string(V + 5)), std::string::npos) << message;
+    EXPECT_NE(message.find(std::to_string(V)), std::string::npos) << message;
+  }
+  EXPECT_THROW(w.model.projectShape(wrong, w.model.restPose(), x), Error);
+  EXPECT_THROW(w.model.projectPose(wrong, w.model.meanShape(), y), Error);
+  Vertices out;
+  EXPECT_THROW(
+      w.model.synthesize(w.model.meanShape(), PoseCoefficients{Eigen::VectorXd::Zero(3)}, out),
+      Error);
+  EXPECT_THROW(
+      w.model.synthesize(ShapeCoefficients{Eigen::VectorXd::Zero(99)}, w.model.restPose(), out),
+      Error);
+}
+
+TEST(BilinearModelTest, BadDatabasesAndOptionsAreRejected) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  Database empty_subject = w.db;
+  for (int p = 0; p < kPoses; ++p) {
+    empty_subject.header.present[3][p] = 0;
+    empty_subject.meshes[3][p].resize(0, 3);
+  }
+  try {
+    BilinearModel::learn(empty_subject, BilinearOptions{}, w.train);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no meshes"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(std::to_string(w.db.header.subjects[3].id)),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(BilinearModel::learn(w.db, BilinearOptions{}, {0, 99}), Error);
+  BilinearOptions no_reference;
+  no_reference.reference_pose = "no-such-pose";
+  EXPECT_THROW(BilinearModel::learn(w.db, no_reference, w.train), Error);
+  BilinearOptions bad;
+  bad.components_per_part = 0;
+  EXPECT_THROW(BilinearModel::learn(w.db, bad, w.train), Error);
+}
+
+TEST(BilinearModelTest, SynthesizeAllocatesNothingAfterTheFirstCall) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const BilinearModel& model = w.model;
+  ShapeCoefficients x;
+  PoseCoefficients y;
+  Eigen::Isometry3d G;
+  model.project(w.db.meshes[5][4], x, y, &G);
+  Vertices out;
+  model.synthesize(x, y, G, out);
+  const double* data = out.data();
+#ifdef EMBODY_COUNT_ALLOCATIONS
+  g_allocations = 0;
+  g_count_allocations = true;
+#endif
+  for (int i = 0; i < 5; ++i) {
+    y.y(i) += 0.01;               // a new pose
+    x.x(i % x.x.size()) += 0.01;  // and a new shape
+    model.synthesize(x, y, G, out);
+    model.synthesize(x, y, out);  // the same shape again: cached
+  }
+#ifdef EMBODY_COUNT_ALLOCATIONS
+  g_count_allocations = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+#endif
+  EXPECT_EQ(out.data(), data);
+  EXPECT_TRUE(out.allFinite());
+}
+
+TEST(BilinearModelTest, MarkersAreWhereTheyShouldBe) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const BilinearModel& model = world().model;
+  const Vertices& V = model.templateVertices();
+  const ModelMarkers& m = model.markers();
+  for (int id : {m.head_top, m.left_hand, m.right_hand, m.left_foot, m.right_foot, m.pelvis}) {
+    ASSERT_GE(id, 0);
+    ASSERT_LT(id, V.rows());
+  }
+  const double ymin = V.col(1).minCoeff(), height = V.col(1).maxCoeff() - ymin;
+  EXPECT_DOUBLE_EQ(V(m.head_top, 1), V.col(1).maxCoeff());
+  EXPECT_GT(V(m.left_hand, 0), 0.5);  // the person's left is +x; arms out in the A-pose
+  EXPECT_LT(V(m.right_hand, 0), -0.5);
+  EXPECT_GT(V(m.left_foot, 0), 0);
+  EXPECT_LT(V(m.right_foot, 0), 0);
+  EXPECT_LT(V(m.left_foot, 1), ymin + 0.05);
+  EXPECT_GT(V(m.left_foot, 2), 0.05);  // the toes, in front
+  EXPECT_NEAR(V(m.pelvis, 1), ymin + 0.55 * height, 0.025);
+  EXPECT_GT(V(m.pelvis, 2), 0.05);
+  EXPECT_FALSE(model.coreTriangles().empty());
+}
+
+// --- PCA ----------------------------------------------------------------------------
+
+// n x d samples of rank r plus small noise.
+Eigen::MatrixXd lowRankSamples(int n, int d, int r, uint64_t seed) {
+  std::mt19937_64 gen(seed);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd A(n, r), B(r, d), N(n, d);
+  for (int i = 0; i < A.size(); ++i) A.data()[i] = normal(gen) * (1.0 + i % r);
+  for (int i = 0; i < B.size(); ++i) B.data()[i] = normal(gen);
+  for (int i = 0; i < N.size(); ++i) N.data()[i] = 0.01 * normal(gen);
+  return A * B + N;
+}
+
+TEST(PcaTest, RandomisedMatchesExact) {
+  const Eigen::MatrixXd X = lowRankSamples(400, 300, 12, 5);
+  PcaOptions exact, randomised;
+  exact.components = randomised.components = 10;
+  exact.exact_limit = 1000;
+  randomised.exact_limit = 10;
+  const PcaResult a = principalComponents(X, exact), b = principalComponents(X, randomised);
+  ASSERT_TRUE(a.exact);
+  ASSERT_FALSE(b.exact);
+  ASSERT_EQ(a.components(), 10);
+  ASSERT_EQ(b.components(), 10);
+  EXPECT_NEAR(a.total_variance, b.total_variance, 1e-9 * a.total_variance);
+  for (int i = 0; i < 10; ++i) EXPECT_NEAR(a.variances(i), b.variances(i), 1e-6 * a.variances(0));
+  // Same subspace: the singular values of A^T B (cosines of the principal angles) are 1.
+  const Eigen::VectorXd cosines = (a.basis.transpose() * b.basis).jacobiSvd().singularValues();
+  EXPECT_GT(cosines.minCoeff(), 1 - 1e-6);
+  EXPECT_LT((b.basis.transpose() * b.basis - Eigen::MatrixXd::Identity(10, 10)).norm(), 1e-9);
+  // Float samples give the same to float precision.
+  const PcaResult c = principalComponents(Eigen::MatrixXf(X.cast<float>()), randomised);
+  EXPECT_NEAR(c.explained(), b.explained(), 1e-5);
+}
+
+TEST(PcaTest, GramAndCovarianceAgreeAndCountsAreCapped) {
+  const Eigen::MatrixXd wide = lowRankSamples(20, 200, 5, 7);  // Gram matrix (n < d)
+  PcaOptions o;
+  o.components = 50;
+  const PcaResult g = principalComponents(wide, o);
+  EXPECT_LE(g.components(), 20);
+  EXPECT_NEAR(g.explained(), 1.0, 1e-9);  // rank <= 20: all of it
+  const PcaResult c = principalComponents(Eigen::MatrixXd(wide.transpose()), o);  // covariance
+  EXPECT_LE(c.components(), 20);
+  EXPECT_NEAR(c.explained(), 1.0, 1e-9);
+  // Zero samples: no components, explained 1 by convention.
+  const PcaResult z = principalComponents(Eigen::MatrixXd(Eigen::MatrixXd::Zero(5, 8)), o);
+  EXPECT_EQ(z.components(), 0);
+  EXPECT_DOUBLE_EQ(z.explained(), 1.0);
+  EXPECT_THROW(principalComponents(Eigen::MatrixXd(0, 3), o), Error);
+  o.components = 0;
+  EXPECT_THROW(principalComponents(wide, o), Error);
+}
+
+// --- parts --------------------------------------------------------------------------
+
+// An n x m grid of quads in the xy-plane, two triangles each.
+Triangles gridTriangles(int n, int m) {
+  Triangles t(2 * n * m, 3);
+  int k = 0;
+  const auto id = [&](int i, int j) { return i * (m + 1) + j; };
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < m; ++j) {
+      t.row(k++) << id(i, j), id(i + 1, j), id(i + 1, j + 1);
+      t.row(k++) << id(i, j), id(i + 1, j + 1), id(i, j + 1);
+    }
+  }
+  return t;
+}
+
+TEST(PartsTest, NeighboursOfAClosedMesh) {
+  Triangles tet(4, 3);
+  tet << 0, 1, 2, 0, 3, 1, 0, 2, 3, 1, 3, 2;
+  const auto nb = triangleNeighbours(tet);
+  for (int k = 0; k < 4; ++k) {
+    std::vector<int> seen(nb[k].begin(), nb[k].end());
+    std::sort(seen.begin(), seen.end());
+    std::vector<int> others;
+    for (int o = 0; o < 4; ++o) {
+      if (o != k) others.push_back(o);
+    }
+    EXPECT_EQ(seen, others) << "triangle " << k;
+  }
+  const auto grid = triangleNeighbours(gridTriangles(2, 2));
+  int boundary = 0;
+  for (const auto& n : grid) boundary += std::count(n.begin(), n.end(), -1);
+  EXPECT_EQ(boundary, 8);  // the grid's boundary edges
+}
+
+TEST(PartsTest, ClustersAreConnectedAndFollowFeatures) {
+  // A 20 x 40 grid whose triangles move in three bands (j < 13, 13..26, > 26) plus
+  // noise; the two outer bands move alike, so k-means (k = 2) gives them one cluster,
+  // which connectivity must split into two parts, and asking for 4 bisects the largest.
+  const int n = 20, m = 40;
+  const Triangles tris = gridTriangles(n, m);
+  Eigen::MatrixXf features(tris.rows(), 8);
+  std::mt19937_64 gen(3);
+  std::normal_distribution<float> noise(0, 0.05f);
+  for (int k = 0; k < tris.rows(); ++k) {
+    const int j = (k / 2) % m;
+    const float band = j < 13 || j > 26 ? 1.0f : -1.0f;
+    for (int c = 0; c < 8; ++c) features(k, c) = band * (c % 2 ? 1 : -1) + noise(gen);
+  }
+  PartOptions o;
+  o.parts = 2;
+  std::vector<int> labels = clusterTriangles(features, tris, o);
+  int count = *std::max_element(labels.begin(), labels.end()) + 1;
+  EXPECT_EQ(count, 3);
+  const auto nb = triangleNeighbours(tris);
+  int components = 0;
+  labelComponents(nb, labels, &components);
+  EXPECT_EQ(components, count);            // each part one connected region
+  for (int k = 0; k < tris.rows(); ++k) {  // bands separated
+    const int j = (k / 2) % m;
+    EXPECT_EQ(labels[k], labels[j < 13 ? 0 : j > 26 ? 2 * m - 1 : 40]) << k;
+  }
+  o.parts = 4;
+  labels = clusterTriangles(features, tris, o);
+  count = *std::max_element(labels.begin(), labels.end()) + 1;
+  EXPECT_GE(count, 4);
+  labelComponents(nb, labels, &components);
+  EXPECT_EQ(components, count);
+  EXPECT_THROW(clusterTriangles(features.topRows(5), tris, o), Error);
+}
+
+}  // namespace
+}  // namespace embody
