@@ -4,6 +4,7 @@
 // the table of README.md.
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -28,6 +29,17 @@ nlohmann::json errorsJson(const ModelEvaluation& e) {
           {"transfer_mm_novel", e.transfer_novel.mean_mm}};
 }
 
+nlohmann::json biometricsJson(const BiometricErrors& b) {
+  if (b.subjects == 0) return nullptr;
+  return {{"height_cm_mae", b.height_cm}, {"weight_kg_mae", b.weight_kg}, {"chest_cm_mae", b.chest_cm},
+          {"waist_cm_mae", b.waist_cm},   {"hip_cm_mae", b.hip_cm},       {"subjects", b.subjects}};
+}
+
+// The better of the two ways, per measure (a way that did not run does not count).
+double better(double measured, double regressed, int regressed_subjects) {
+  return regressed_subjects > 0 ? std::min(measured, regressed) : measured;
+}
+
 nlohmann::json statsJson(const ErrorStats& s) {
   return {{"mean_mm", s.mean_mm}, {"p95_mm", s.p95_mm}, {"meshes", s.meshes}};
 }
@@ -43,6 +55,16 @@ BilinearOptions seedFormulation(const BilinearOptions& like) {
 std::string variantName(const BilinearOptions& o) {
   return std::string(shapeDefinitionName(o.shape_definition)) + " / " + poseFrameName(o.pose_frame) + " / " +
          poseSpaceName(o.pose_space);
+}
+
+// One row of the variant table, as JSON: the four errors with their 95th percentiles.
+nlohmann::json rowJson(const std::string& name, const ModelEvaluation& e, bool is_default) {
+  nlohmann::json row = errorsJson(e);
+  row["variant"] = name;
+  row["default"] = is_default;
+  row["p95_mm"] = {e.reconstruction_seen.p95_mm, e.transfer_seen.p95_mm, e.reconstruction_novel.p95_mm,
+                   e.transfer_novel.p95_mm};
+  return row;
 }
 
 void printRow(const std::string& name, const ModelEvaluation& e, bool mark) {
@@ -119,7 +141,9 @@ Command addEvalCommand(CLI::App& app) {
     std::printf("mean vertex error, mm (95th percentile)\n");
     std::printf("| variant (shape / pose frame / pose space) | reconstruction, seen | transfer, seen | "
                 "reconstruction, novel | transfer, novel |\n|---|---|---|---|---|\n");
+    nlohmann::json rows = nlohmann::json::array();
     printRow(variantName(model.options()), ours, true);
+    rows.push_back(rowJson(variantName(model.options()), ours, true));
     if (args->variants) {
       for (ShapeDefinition s : {ShapeDefinition::kReferencePose, ShapeDefinition::kSeedMean}) {
         for (PoseFrame f : {PoseFrame::kDeformationOnly, PoseFrame::kNone, PoseFrame::kFull}) {
@@ -128,15 +152,28 @@ Command addEvalCommand(CLI::App& app) {
             o.shape_definition = s, o.pose_frame = f, o.pose_space = p;
             if (variantName(o) == variantName(model.options())) continue;
             if (variantName(o) == variantName(seed.options())) continue;
-            printRow(variantName(o), evaluateModel(data, db, train(o), options, progress), false);
+            const ModelEvaluation e = evaluateModel(data, db, train(o), options, progress);
+            printRow(variantName(o), e, false);
+            rows.push_back(rowJson(variantName(o), e, false));
           }
         }
       }
     }
     printRow(variantName(seed.options()) + " (the seed's)", seeds, false);
+    rows.push_back(rowJson(variantName(seed.options()) + " (the seed's)", seeds, false));
     std::printf("| vertex offset B_rest + (A_posed - A_rest) | | %.1f (%.1f) | | %.1f (%.1f) |\n",
                 ours.offset_transfer_seen.mean_mm, ours.offset_transfer_seen.p95_mm,
                 ours.offset_transfer_novel.mean_mm, ours.offset_transfer_novel.p95_mm);
+    const BiometricErrors& bm = ours.measured_biometrics;
+    const BiometricErrors& br = ours.regressed_biometrics;
+    std::printf("biometrics, mean absolute error over %d held-out subjects: measured on the rest mesh: height "
+                "%.2f cm, weight %.2f kg, chest %.2f cm, waist %.2f cm, hip %.2f cm\n",
+                bm.subjects, bm.height_cm, bm.weight_kg, bm.chest_cm, bm.waist_cm, bm.hip_cm);
+    if (br.subjects > 0) {
+      std::printf("  regressed from the shape coefficients: height %.2f cm, weight %.2f kg, chest %.2f cm, "
+                  "waist %.2f cm, hip %.2f cm\n",
+                  br.height_cm, br.weight_kg, br.chest_cm, br.waist_cm, br.hip_cm);
+    }
     std::printf("synthesis %.3f ms (known body, new pose), %.3f ms (new body); projection %.1f ms\n",
                 ours.synthesis_ms, ours.synthesis_new_shape_ms, ours.projection_ms);
     if (args->json) {
@@ -149,6 +186,10 @@ Command addEvalCommand(CLI::App& app) {
                      {"reconstruction_novel", statsJson(ours.reconstruction_novel)},
                      {"transfer_novel", statsJson(ours.transfer_novel)},
                      {"offset_transfer_novel", statsJson(ours.offset_transfer_novel)}};
+      j["variants"] = rows;
+      j["height_cm_mae"] = better(bm.height_cm, br.height_cm, br.subjects);
+      j["weight_kg_mae"] = better(bm.weight_kg, br.weight_kg, br.subjects);
+      j["biometrics"] = {{"measured", biometricsJson(bm)}, {"regressed", biometricsJson(br)}};
       j["synthesis_ms"] = ours.synthesis_ms;
       j["synthesis_new_shape_ms"] = ours.synthesis_new_shape_ms;
       j["projection_ms"] = ours.projection_ms;

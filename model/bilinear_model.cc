@@ -1,18 +1,16 @@
 #include "model/bilinear_model.h"
 
-#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-#include <Eigen/QR>
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "model/biometrics.h"
 #include "model/error.h"
 #include "model/parts.h"
 #include "model/pca.h"
@@ -35,7 +33,6 @@ constexpr int kShapeDims = 6;            // log R_rel (3), deformation (a, b, c)
 constexpr double kRotationWeight = 2.0;  // log-quaternion -> rotation-vector units
 constexpr double kOffDiagonalWeight = M_SQRT2;
 constexpr int kFeatureSamples = 256;  // samples the part clustering looks at
-int kInteractionSpan = 32;  // PCA components beyond the basis the interaction sees
 constexpr char kMagic[8] = {'E', 'M', 'B', 'O', 'D', 'Y', 'M', 'D'};
 
 int poseDims(PoseFrame frame) { return frame == PoseFrame::kNone ? 9 : 6; }
@@ -337,59 +334,21 @@ E enumFromName(const std::string& name, std::initializer_list<E> values, const c
   throw Error(what + ": unknown value '" + name + "'");
 }
 
-// The shape-dependent pose basis of one part, by alternating least squares (see the
-// header). C: the samples' weighted residuals in the part's PCA coordinates (n x m);
-// u: the subjects' normalised shape coefficients (T x S); per sample its subject and
-// pose. Pose codes are shared by the subjects doing the same pose (the database's
-// subject x pose grid), which is what ties the residual's shape dependence to B_1..B_S.
-// Returns B = [B_0 B_1 .. B_S] (m x (S + 1) k), B_0 with orthonormal columns.
-Eigen::MatrixXd fitInteraction(const Eigen::MatrixXd& C, const Eigen::MatrixXd& u,
-                               const std::vector<int>& subject, const std::vector<int>& pose,
-                               int P, int k, double ridge, int iterations) {
-  const int n = static_cast<int>(C.rows()), m = static_cast<int>(C.cols());
-  const int S = static_cast<int>(u.cols()), T = static_cast<int>(u.rows()), D = (S + 1) * k;
-  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(m, D);
-  B.leftCols(k).setIdentity();  // the PCA's first k coordinates, no interaction
-  Eigen::MatrixXd Y = Eigen::MatrixXd::Zero(P, k), Z(n, D);
-  std::vector<Eigen::MatrixXd> W(T), G(T);
-  for (int it = 0; it < iterations; ++it) {
-    // Pose codes: y_i = argmin sum_j |c_ij - W(x_j) y|^2.
-    for (int t = 0; t < T; ++t) {
-      W[t] = B.leftCols(k);
-      for (int s = 0; s < S; ++s) W[t] += u(t, s) * B.middleCols((s + 1) * k, k);
-      G[t] = W[t].transpose() * W[t];
-    }
-    std::vector<Eigen::MatrixXd> A(P, Eigen::MatrixXd::Zero(k, k));
-    Eigen::MatrixXd b = Eigen::MatrixXd::Zero(k, P);
-    for (int r = 0; r < n; ++r) {
-      A[pose[r]] += G[subject[r]];
-      b.col(pose[r]).noalias() += W[subject[r]].transpose() * C.row(r).transpose();
-    }
-    for (int i = 0; i < P; ++i) {
-      if (A[i].trace() <= 0) continue;
-      A[i].diagonal().array() += 1e-9 * A[i].trace() / k;
-      Y.row(i) = A[i].ldlt().solve(b.col(i)).transpose();
-    }
-    // Bases: c_ij ~ B ([1, u_j] kron y_i), a ridge on the interaction blocks.
-    for (int r = 0; r < n; ++r) {
-      const Eigen::RowVectorXd y = Y.row(pose[r]);
-      Z.block(r, 0, 1, k) = y;
-      for (int s = 0; s < S; ++s) Z.block(r, (s + 1) * k, 1, k) = u(subject[r], s) * y;
-    }
-    Eigen::MatrixXd ZtZ = Z.transpose() * Z;
-    const double scale = std::max(1e-300, ZtZ.diagonal().head(k).mean());
-    ZtZ.diagonal().head(k).array() += 1e-9 * scale;
-    ZtZ.diagonal().tail(D - k).array() += ridge * scale;
-    B = ZtZ.ldlt().solve(Z.transpose() * C).transpose();
+// The six measurements of a database subject's measurements_json; false when the text
+// is not JSON or a field is missing or not a number.
+bool parseMeasurements(const std::string& text, BodyMeasurements& b) {
+  const json j = json::parse(text, nullptr, false);
+  if (!j.is_object()) return false;
+  const std::pair<const char*, double*> fields[] = {
+      {"height_m", &b.height_m},           {"weight_kg", &b.weight_kg},
+      {"volume_m3", &b.volume_m3},         {"chest_girth_m", &b.chest_girth_m},
+      {"waist_girth_m", &b.waist_girth_m}, {"hip_girth_m", &b.hip_girth_m}};
+  for (const auto& [name, value] : fields) {
+    const auto it = j.find(name);
+    if (it == j.end() || !it->is_number()) return false;
+    *value = it->get<double>();
   }
-  // Gauge: y -> R y makes B_0 orthonormal (B_0 = Q R), every B_s -> B_s R^-1.
-  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(B.leftCols(k));
-  const Eigen::MatrixXd R = qr.matrixQR().topRows(k).triangularView<Eigen::Upper>();
-  if (std::abs(R.diagonal().prod()) > 0) {
-    const Eigen::MatrixXd Rinv = R.inverse();
-    for (int s = 0; s <= S; ++s) B.middleCols(s * k, k) = (B.middleCols(s * k, k) * Rinv).eval();
-  }
-  return B;
+  return true;
 }
 
 }  // namespace
@@ -418,9 +377,6 @@ void BilinearOptions::Check() const {
   if (parts < 1) throw Error("bilinear model: parts must be positive");
   if (!(part_position_weight >= 0)) throw Error("bilinear model: negative part_position_weight");
   if (components_per_part < 1) throw Error("bilinear model: components_per_part must be positive");
-  if (interaction_components < 0) throw Error("bilinear model: negative interaction_components");
-  if (!(interaction_ridge >= 0)) throw Error("bilinear model: negative interaction_ridge");
-  if (interaction_iterations < 1) throw Error("bilinear model: interaction_iterations must be positive");
   if (shape_definition == ShapeDefinition::kReferencePose && reference_pose.empty()) {
     throw Error("bilinear model: empty reference_pose");
   }
@@ -431,9 +387,6 @@ struct BilinearModel::Impl {
     std::vector<int> triangles;  // increasing
     Eigen::MatrixXd basis;       // pose_dims * #triangles x k, unweighted
     Eigen::MatrixXf basis_f;     // basis in float, for synthesis (half the memory traffic)
-    // The interaction: d basis / d x_s for the first `interaction` shape coefficients,
-    // each like basis (unweighted).
-    std::vector<Eigen::MatrixXd> interaction;
     Eigen::VectorXd variances;   // k, of the PCA, weighted units
     double total_variance = 0;   // weighted units
     int offset = 0;              // of its coefficients in y
@@ -474,7 +427,7 @@ struct BilinearModel::Impl {
   std::vector<int> triangle_part;
   std::vector<Part> parts;
   int pose_components = 0;
-  int interaction = 0;  // shape coefficients the pose bases depend on
+  MeasurementRegressor measurements;  // empty: none
 
   // Derived from the above (at learn and load).
   std::unique_ptr<TriangleTemplate> tmpl;
@@ -487,12 +440,6 @@ struct BilinearModel::Impl {
   struct CachedShape {
     Eigen::VectorXd x, s;  // coefficients, shape parameters (6F)
     ShapeState state;
-    // With an interaction: each part's pose basis W_p(x) (double, and float for
-    // synthesis), and for projection the factored W^T Omega W (on first use).
-    std::vector<Eigen::MatrixXd> pose_basis;
-    std::vector<Eigen::MatrixXf> pose_basis_f;
-    std::vector<Eigen::LDLT<Eigen::MatrixXd>> gram;
-    bool has_gram = false;
     bool valid = false;
   };
   mutable CachedShape cache[2];
@@ -739,40 +686,17 @@ struct BilinearModel::Impl {
     c.s += shape_mean;
     for (int k = 0; k < F(); ++k) setShape(c.state, k, c.s.data() + kShapeDims * k);
     c.x = x;
-    if (interaction > 0) {
-      const int nq = static_cast<int>(parts.size());
-      c.pose_basis.resize(nq);
-      c.pose_basis_f.resize(nq);
-      for (int q = 0; q < nq; ++q) {
-        const Part& part = parts[q];
-        Eigen::MatrixXd& W = c.pose_basis[q];
-        W = part.basis;
-        for (int j = 0; j < interaction; ++j) W += x(j) * part.interaction[j];
-        c.pose_basis_f[q] = W.cast<float>();
-      }
-      c.has_gram = false;
-    }
     c.valid = true;
     return true;
   }
-  // Part q's pose basis for the current shape.
-  const Eigen::MatrixXd& poseBasis(int q) const {
-    return interaction > 0 ? cache[current].pose_basis[q] : parts[q].basis;
-  }
-  const Eigen::MatrixXf& poseBasisF(int q) const {
-    return interaction > 0 ? cache[current].pose_basis_f[q] : parts[q].basis_f;
-  }
-
   // p_vec = pose_centre + the parts' bases times y.
   void poseVector(const Eigen::VectorXd& y) const {
     if (p_vec.size() != pose_centre.size()) p_vec.resize(pose_centre.size());
     p_vec = pose_centre;
-    for (size_t q = 0; q < parts.size(); ++q) {
-      const Part& part = parts[q];
-      const Eigen::MatrixXd& basis = poseBasis(static_cast<int>(q));
-      const int n = static_cast<int>(basis.rows()), kc = static_cast<int>(basis.cols());
+    for (const Part& part : parts) {
+      const int n = static_cast<int>(part.basis.rows()), kc = static_cast<int>(part.basis.cols());
       if (part_tmp.size() < n) part_tmp.resize(n);
-      part_tmp.head(n).noalias() = basis * y.segment(part.offset, kc);
+      part_tmp.head(n).noalias() = part.basis * y.segment(part.offset, kc);
       for (size_t i = 0; i < part.triangles.size(); ++i) {
         double* dst = p_vec.data() + pose_dims * part.triangles[i];
         const double* src = part_tmp.data() + pose_dims * i;
@@ -784,26 +708,8 @@ struct BilinearModel::Impl {
   // y = the weighted least-squares fit of p_est on every part's basis.
   void fitPose(const Eigen::VectorXd& p, Eigen::VectorXd& y) const {
     if (y.size() != pose_components) y.resize(pose_components);
-    CachedShape& c = cache[current];
-    if (interaction > 0 && !c.has_gram) {
-      c.gram.resize(parts.size());
-      for (size_t q = 0; q < parts.size(); ++q) {
-        const Part& part = parts[q];
-        const Eigen::MatrixXd& W = c.pose_basis[q];
-        Eigen::VectorXd w2(W.rows());
-        for (size_t i = 0; i < part.triangles.size(); ++i) {
-          for (int j = 0; j < pose_dims; ++j) w2(pose_dims * i + j) = pose_w2(pose_dims * part.triangles[i] + j);
-        }
-        Eigen::MatrixXd G = W.transpose() * w2.asDiagonal() * W;
-        G.diagonal().array() += 1e-12 * std::max(1e-300, G.diagonal().maxCoeff());
-        c.gram[q].compute(G);
-      }
-      c.has_gram = true;
-    }
-    for (size_t q = 0; q < parts.size(); ++q) {
-      const Part& part = parts[q];
-      const Eigen::MatrixXd& basis = poseBasis(static_cast<int>(q));
-      const int n = static_cast<int>(basis.rows()), kc = static_cast<int>(basis.cols());
+    for (const Part& part : parts) {
+      const int n = static_cast<int>(part.basis.rows()), kc = static_cast<int>(part.basis.cols());
       if (part_tmp.size() < n) part_tmp.resize(n);
       for (size_t i = 0; i < part.triangles.size(); ++i) {
         const int base = pose_dims * part.triangles[i];
@@ -811,12 +717,8 @@ struct BilinearModel::Impl {
           part_tmp(pose_dims * i + j) = (p(base + j) - pose_centre(base + j)) * pose_w2(base + j);
         }
       }
-      if (interaction > 0) {
-        y.segment(part.offset, kc) = c.gram[q].solve(basis.transpose() * part_tmp.head(n));
-      } else {
-        // The basis is orthonormal in the weighted space: the fit is a projection.
-        y.segment(part.offset, kc).noalias() = basis.transpose() * part_tmp.head(n);
-      }
+      // The basis is orthonormal in the weighted space: the fit is a projection.
+      y.segment(part.offset, kc).noalias() = part.basis.transpose() * part_tmp.head(n);
     }
   }
 
@@ -843,9 +745,8 @@ struct BilinearModel::Impl {
     // are in cache.
     y_f = y.cast<float>();
     double p[9];
-    for (size_t q = 0; q < parts.size(); ++q) {
-      const Part& part = parts[q];
-      const Eigen::MatrixXf& basis = poseBasisF(static_cast<int>(q));
+    for (const Part& part : parts) {
+      const Eigen::MatrixXf& basis = part.basis_f;
       const int n = static_cast<int>(basis.rows()), kc = static_cast<int>(basis.cols());
       part_tmp_f.head(n).noalias() = basis * y_f.segment(part.offset, kc);
       for (size_t i = 0; i < part.triangles.size(); ++i) {
@@ -932,14 +833,9 @@ struct BilinearModel::Impl {
 // ------------------------------------------------------------------------------------
 // Learning.
 
-BilinearModel BilinearModel::learn(const Database& db, const BilinearOptions& options_in,
+BilinearModel BilinearModel::learn(const Database& db, const BilinearOptions& options,
                                    const std::vector<int>& subjects_in,
                                    const std::function<void(const char*, int, int)>& progress) {
-  BilinearOptions options = options_in;  // TEMP experiment overrides
-  if (const char* e = std::getenv("EMBODY_BM_S")) options.interaction_components = std::atoi(e);
-  if (const char* e = std::getenv("EMBODY_BM_RIDGE")) options.interaction_ridge = std::atof(e);
-  if (const char* e = std::getenv("EMBODY_BM_IT")) options.interaction_iterations = std::atoi(e);
-  if (const char* e = std::getenv("EMBODY_BM_SPAN")) kInteractionSpan = std::atoi(e);
   options.Check();
   const DatabaseHeader& h = db.header;
   const int N = static_cast<int>(h.subjects.size());
@@ -1274,7 +1170,6 @@ BilinearModel BilinearModel::learn(const Database& db, const BilinearOptions& op
   for (int k = 0; k < F; ++k) m.parts[m.triangle_part[k]].triangles.push_back(k);
 
   // Shape PCA over the subjects, centred on their mean; each subject's coefficients.
-  Eigen::MatrixXd subject_u;  // T x interaction
   PcaOptions pca;
   pca.seed = options.seed;
   {
@@ -1294,36 +1189,34 @@ BilinearModel BilinearModel::learn(const Database& db, const BilinearOptions& op
     m.shape_basis = w.cwiseInverse().asDiagonal() * r.basis;
     m.shape_variances = r.variances;
     m.shape_total_variance = r.total_variance;
-    // The interaction's inputs: the subjects' first coefficients, per unit variance.
-    m.interaction = options.pose_space == PoseSpace::kPartPca
-                        ? std::min(options.interaction_components, r.components())
-                        : 0;
-    if (m.interaction > 0) {
-      subject_u = Sw * r.basis.leftCols(m.interaction);
-      for (int s = 0; s < m.interaction; ++s) {
-        subject_u.col(s) /= std::sqrt(std::max(1e-300, r.variances(s)));
+    // The measurement regressor, on the subjects' exact coefficients.
+    const Eigen::MatrixXd coefficients = Sw * r.basis;
+    std::vector<int> rows;
+    std::vector<BodyMeasurements> truth;
+    for (int t = 0; t < T; ++t) {
+      BodyMeasurements b;
+      if (parseMeasurements(h.subjects[train[t]].measurements_json, b)) {
+        rows.push_back(t);
+        truth.push_back(b);
       }
     }
-  }
-  std::vector<int> sample_subject(n), sample_pose(n);
-  for (int row = 0; row < n; ++row) {
-    sample_subject[row] = samples[row].subject;
-    sample_pose[row] = samples[row].pose;
+    if (rows.size() >= 2 && r.components() > 0) {
+      Eigen::MatrixXd Xm(rows.size(), r.components());
+      for (size_t i = 0; i < rows.size(); ++i) Xm.row(i) = coefficients.row(rows[i]);
+      m.measurements = MeasurementRegressor::fit(Xm, truth);
+    }
   }
   // Pose PCA, per part (global: the one part of all triangles).
   for (int q = 0; q < part_count; ++q) {
     Impl::Part& part = m.parts[q];
     const int d = pd * static_cast<int>(part.triangles.size());
-    const int wanted = options.pose_space == PoseSpace::kGlobalPca ? options.pose_components
-                                                                   : options.components_per_part;
-    // With the interaction, a wider PCA: the space its bases are fitted in.
-    pca.components = m.interaction > 0 ? wanted + kInteractionSpan : wanted;
+    pca.components = options.pose_space == PoseSpace::kGlobalPca ? options.pose_components
+                                                                 : options.components_per_part;
     Eigen::VectorXd w(d);  // weights of the part's parameters
     for (size_t i = 0; i < part.triangles.size(); ++i) {
       for (int c = 0; c < pd; ++c) w(pd * i + c) = std::sqrt(m.pose_w2(pd * part.triangles[i] + c));
     }
     PcaResult fit;
-    Eigen::MatrixXd coordinates;  // the samples in the PCA's coordinates (interaction)
     if (part_count == 1) {
       // All triangles in order: weigh and centre X in place, in float.
       for (int col = 0; col < d; ++col) {
@@ -1331,7 +1224,6 @@ BilinearModel BilinearModel::learn(const Database& db, const BilinearOptions& op
         X.col(col) = (X.col(col).array() - c) * wc;
       }
       fit = principalComponents(X, pca);
-      if (m.interaction > 0) coordinates = X.cast<double>() * fit.basis;
     } else {
       Eigen::MatrixXd Xp(n, d);
       for (size_t i = 0; i < part.triangles.size(); ++i) {
@@ -1342,27 +1234,10 @@ BilinearModel BilinearModel::learn(const Database& db, const BilinearOptions& op
         }
       }
       fit = principalComponents(Xp, pca);
-      if (m.interaction > 0) coordinates = Xp * fit.basis;
     }
+    part.basis = w.cwiseInverse().asDiagonal() * fit.basis;
+    part.variances = fit.variances;
     part.total_variance = fit.total_variance;
-    if (m.interaction > 0) {
-      const int k = std::min(wanted, fit.components());
-      const Eigen::MatrixXd B =
-          fitInteraction(coordinates, subject_u, sample_subject, sample_pose, P, k,
-                         options.interaction_ridge, options.interaction_iterations);
-      part.basis = w.cwiseInverse().asDiagonal() * (fit.basis * B.leftCols(k));
-      part.interaction.resize(m.interaction);
-      for (int s = 0; s < m.interaction; ++s) {
-        // Per unit of the raw coefficient x_s (u_s = x_s / sigma_s).
-        const double sigma = std::sqrt(std::max(1e-300, m.shape_variances(s)));
-        part.interaction[s] =
-            w.cwiseInverse().asDiagonal() * (fit.basis * B.middleCols((s + 1) * k, k)) / sigma;
-      }
-      part.variances = fit.variances.head(k);
-    } else {
-      part.basis = w.cwiseInverse().asDiagonal() * fit.basis;
-      part.variances = fit.variances;
-    }
     if (progress) progress("pca", q + 1, part_count + 1);
   }
   X.resize(0, 0);
@@ -1500,6 +1375,19 @@ double BilinearModel::shapeExplainedVariance() const {
   const Impl& m = *impl_;
   return m.shape_total_variance > 0 ? m.shape_variances.sum() / m.shape_total_variance : 1.0;
 }
+bool BilinearModel::hasMeasurementRegressor() const { return !impl_->measurements.empty(); }
+BodyMeasurements BilinearModel::predictMeasurements(const ShapeCoefficients& x) const {
+  if (impl_->measurements.empty()) {
+    throw Error("BilinearModel::predictMeasurements: the model has no measurement regressor");
+  }
+  if (x.x.size() != impl_->measurements.inputSize()) {
+    throw Error("BilinearModel::predictMeasurements: " + std::to_string(x.x.size()) +
+                " shape coefficients, the model has " +
+                std::to_string(impl_->measurements.inputSize()));
+  }
+  return impl_->measurements.predict(x.x);
+}
+
 double BilinearModel::poseExplainedVariance() const {
   double held = 0, total = 0;
   for (const auto& part : impl_->parts) {
@@ -1525,9 +1413,6 @@ void BilinearModel::save(const std::filesystem::path& file) const {
                        {"components_per_part", o.components_per_part},
                        {"part_position_weight", o.part_position_weight},
                        {"reference_pose", o.reference_pose},
-                       {"interaction_components", o.interaction_components},
-                       {"interaction_ridge", o.interaction_ridge},
-                       {"interaction_iterations", o.interaction_iterations},
                        {"seed", o.seed}};
   header["resolution"] = m.resolution;
   header["vertex_count"] = m.template_vertices.rows();
@@ -1536,7 +1421,6 @@ void BilinearModel::save(const std::filesystem::path& file) const {
   header["pose_dims"] = m.pose_dims;
   header["shape_components"] = m.shape_basis.cols();
   header["part_count"] = m.parts.size();
-  header["interaction_components"] = m.interaction;
   std::vector<int> part_components, part_triangles;
   std::vector<double> part_total;
   for (const auto& part : m.parts) {
@@ -1555,6 +1439,7 @@ void BilinearModel::save(const std::filesystem::path& file) const {
   header["markers"] = {{"head_top", m.markers.head_top},     {"left_hand", m.markers.left_hand},
                        {"right_hand", m.markers.right_hand}, {"left_foot", m.markers.left_foot},
                        {"right_foot", m.markers.right_foot}, {"pelvis", m.markers.pelvis}};
+  header["measurement_regressor"] = m.measurements.toJson();
   const std::string text = header.dump();
 
   ByteWriter w;
@@ -1578,7 +1463,6 @@ void BilinearModel::save(const std::filesystem::path& file) const {
   for (const auto& part : m.parts) {
     w.putArray(part.basis.data(), part.basis.size());
     w.putArray(part.variances.data(), part.variances.size());
-    for (const Eigen::MatrixXd& b : part.interaction) w.putArray(b.data(), b.size());
   }
   const uint64_t hash = fnv1a(w.buffer().data(), w.buffer().size());
   w.put<uint64_t>(hash);
@@ -1601,7 +1485,7 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
     throw Error(what + ": not an embody model (magic is not EMBODYMD)");
   }
   const uint32_t version = r.get<uint32_t>("version");
-  if (version != kModelVersion && version != 1) {  // version 1: no interaction
+  if (version != kModelVersion) {
     throw Error(what + ": version " + std::to_string(version) + ", this build reads version " +
                 std::to_string(kModelVersion));
   }
@@ -1640,14 +1524,6 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
     opt.part_position_weight = o.at("part_position_weight").get<double>();
     opt.reference_pose = o.at("reference_pose").get<std::string>();
     opt.seed = o.at("seed").get<uint64_t>();
-    if (version >= 2) {
-      opt.interaction_components = o.at("interaction_components").get<int>();
-      opt.interaction_ridge = o.at("interaction_ridge").get<double>();
-      opt.interaction_iterations = o.at("interaction_iterations").get<int>();
-      m.interaction = header.at("interaction_components").get<int>();
-    } else {
-      opt.interaction_components = 0;
-    }
     m.resolution = header.at("resolution").get<std::string>();
     m.bone_names = header.at("bone_names").get<std::vector<std::string>>();
     m.pose_names = header.at("pose_names").get<std::vector<std::string>>();
@@ -1666,11 +1542,22 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
     part_triangles = header.at("part_triangles").get<std::vector<int>>();
     part_total = header.at("part_total_variance").get<std::vector<double>>();
     m.shape_total_variance = header.at("shape_total_variance").get<double>();
+    if (header.contains("measurement_regressor")) {
+      try {
+        m.measurements = MeasurementRegressor::fromJson(header.at("measurement_regressor"));
+      } catch (const Error& e) {
+        throw Error(what + ": measurement_regressor: " + e.what());
+      }
+    }
   } catch (const json::exception& e) {
     throw Error(what + ": header field: " + e.what());
   }
-  if (V <= 0 || F <= 0 || C <= 0 || C > F || Ks < 0 || K <= 0 || m.interaction < 0 ||
-      m.interaction > Ks ||
+  if (!m.measurements.empty() && m.measurements.inputSize() != Ks) {
+    throw Error(what + ": the measurement regressor takes " +
+                std::to_string(m.measurements.inputSize()) + " coefficients, the model has " +
+                std::to_string(Ks));
+  }
+  if (V <= 0 || F <= 0 || C <= 0 || C > F || Ks < 0 || K <= 0 ||
       static_cast<int>(part_components.size()) != K ||
       static_cast<int>(part_triangles.size()) != K || static_cast<int>(part_total.size()) != K ||
       m.pose_dims != poseDims(m.options.pose_frame)) {
@@ -1688,9 +1575,8 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
       throw Error(what + ": inconsistent header (part " + std::to_string(q) + ")");
     }
     triangle_sum += part_triangles[q];
-    expected += 8ull *
-                ((1 + static_cast<uint64_t>(m.interaction)) * m.pose_dims * part_triangles[q] + 1) *
-                part_components[q];
+    expected +=
+        8ull * (static_cast<uint64_t>(m.pose_dims) * part_triangles[q] + 1) * part_components[q];
   }
   expected += 8;  // the hash
   if (triangle_sum != F) throw Error(what + ": inconsistent header (part sizes)");
@@ -1752,11 +1638,6 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
     r.getArray(part.basis.data(), part.basis.size(), "pose basis");
     part.variances.resize(part_components[q]);
     r.getArray(part.variances.data(), part_components[q], "pose variances");
-    part.interaction.resize(m.interaction);
-    for (Eigen::MatrixXd& b : part.interaction) {
-      b.resize(part.basis.rows(), part.basis.cols());
-      r.getArray(b.data(), b.size(), "pose interaction");
-    }
     part.total_variance = part_total[q];
   }
   if (r.pos() + 8 != data.size()) {

@@ -87,12 +87,33 @@
 // A and B alone) applied to subject B leave 9.7 mm mean vertex error (kDeformationOnly;
 // kNone 8.9 mm, kFull 14.3 mm; 12-13 mm for the most different pairs), against 30 mm
 // for the vertex-offset baseline. The default part-wise model comes within 0.3 mm of
-// that floor. A linear pose-shape interaction term (W(x) = B_0 + sum_s x_s B_s) and
-// re-aligning the rebuilt core to the body frame were tried and did not help.
+// that floor. Re-aligning the rebuilt core to the body frame did not help, nor did a
+// pose basis that depends on the shape, W_p(x) = B_p0 + sum_s x_s B_ps, with B_ps learned
+// from the subject x pose grid (the subjects of one pose name sharing its code). On 10
+// held-out subjects of the 60-subject database (6 seen poses each; default transfer
+// 9.6 mm): codes shared per pose, alternating least squares (B_p0 refitted), 5 shape
+// coefficients: transfer 41 / 26 / 16 mm at ridge 0.01 / 0.1 / 1, reconstruction
+// 5.0 mm (the shared codes' subspace misses the per-subject variation); per-mesh codes
+// tied to their pose's (weight 0.3 / 3): 17 / 20 mm; B_p0 kept as the PCA's and each
+// mesh's deviation from its pose's mean code regressed on x kron y: 16-20 mm (1 shape
+// coefficient: 15 mm); all worse on training subjects too (8.8 -> 14.7 mm), and pose
+// codes no more shape-invariant (|y_A - y_B| / |y_A| 0.15 for A and B in the same bone
+// rotations). The poses' per-subject variation (up to 30-40 degrees at single joints)
+// swamps the shape-dependent part of the residual in such a regression.
+//
+// Synthesis (the tracker's case, a known body in a new pose): the pose bases are also
+// kept in float and multiplied per part into the maps of that part's triangles while
+// they are in cache; rotations and stretches are exponentiated by series without libm
+// (closed forms below); the Poisson solve is 0.17 ms of it. 0.60 ms on one core at
+// tracking resolution (bench/model_bench.cc, BM_Synthesize/0; 0.72 ms before), results
+// within float precision of the double products.
 //
 // Thread-safety: synthesize and project keep their scratch buffers inside the model
 // (mutable), so a model is NOT safe to use from several threads at once; load one model
-// per thread. After the first call of a given size, synthesize allocates nothing.
+// per thread. The per-triangle state of the last TWO shapes used is cached (the least
+// recently used replaced; projection's intermediate shapes share one entry), so a known
+// body stays cached while another body is synthesised or projected in between. After
+// the first call of a given size, synthesize allocates nothing.
 //
 // Model file "EMBODYMD" version 1, little-endian:
 //   char[8]   magic "EMBODYMD"
@@ -108,7 +129,9 @@
 //             part_triangles [K] (triangles per part),
 //             shape_total_variance, part_total_variance [K], bone_names, pose_names,
 //             training_subjects (database subject ids), markers {head_top, left_hand,
-//             right_hand, left_foot, right_foot, pelvis} (vertex ids)
+//             right_hand, left_foot, right_foot, pelvis} (vertex ids),
+//             measurement_regressor (optional: MeasurementRegressor::toJson, absent or
+//             {"input_size": 0} when the model has none)
 //   float64   template_vertices [vertex_count x 3]   (metres, the mean rest mesh)
 //   int32     triangles [triangle_count x 3]
 //   int32     full_vertex [vertex_count]            (tracking -> full-body vertex, -1 none)
@@ -137,12 +160,13 @@
 #include <vector>
 
 #include "model/database.h"
+#include "model/measure.h"
 #include "model/mesh.h"
 #include "model/triangle_frames.h"
 
 namespace embody {
 
-inline constexpr uint32_t kModelVersion = 2;
+inline constexpr uint32_t kModelVersion = 1;
 
 // How a subject's shape S_jk is defined from its meshes.
 enum class ShapeDefinition {
@@ -179,12 +203,6 @@ struct BilinearOptions {
   // log-quaternion difference of this many radians per sample (compact parts).
   double part_position_weight = 1.0;
   std::string reference_pose = "rest";
-  // Pose-shape interaction (part-wise PCA only): each part's pose basis depends linearly
-  // on the first interaction_components shape coefficients, W_p(x) = B_p0 + sum_s x_s B_ps
-  // (0: a fixed basis). interaction_ridge: the ridge of the B_ps against B_p0's scale.
-  int interaction_components = 0;
-  double interaction_ridge = 0.01;
-  int interaction_iterations = 8;  // alternating least-squares rounds
   uint64_t seed = 1;   // clustering initialisation, randomised PCA
   void Check() const;  // throws embody::Error on a value out of range
 };
@@ -220,7 +238,8 @@ class BilinearModel {
 
   // Mesh of shape x in pose y (#V x 3, centred: mean vertex at the origin; body frame),
   // rebuilt by a Poisson solve factored once. `out` is reused (no allocation once sized;
-  // the shape's per-triangle part is cached, so a new y with the same x costs less).
+  // the per-triangle part of the last two shapes is cached, so a new y with a recent x
+  // costs less).
   // Throws embody::Error on coefficient vectors of the wrong size.
   void synthesize(const ShapeCoefficients& x, const PoseCoefficients& y, Vertices& out) const;
   // The same with a global rotation and translation applied after the rebuild.
@@ -270,6 +289,19 @@ class BilinearModel {
   // the pose's over all parts, about the rest-pose centre).
   double shapeExplainedVariance() const;
   double poseExplainedVariance() const;
+
+  // Body measurements from the shape coefficients: an affine ridge regressor
+  // (model/biometrics.h, MeasurementRegressor) fitted at learning on the training
+  // subjects' exact coefficients and their database measurements (measurements_json:
+  // height_m, weight_kg, volume_m3, chest_girth_m, waist_girth_m, hip_girth_m; a subject
+  // lacking one is skipped). Absent when fewer than two training subjects have them.
+  // From the projected rest meshes of the 10 subjects the 60-subject database's default
+  // model was not trained on (20 coefficients): mean absolute error height 0.4 cm,
+  // weight 1.3 kg, chest 0.8 cm, waist 0.5 cm, hip 0.5 cm.
+  bool hasMeasurementRegressor() const;
+  // The plane levels are 0. Throws embody::Error when the model has no regressor or x
+  // has the wrong size.
+  BodyMeasurements predictMeasurements(const ShapeCoefficients& x) const;
 
   // Throws embody::Error naming the file when it cannot be written.
   void save(const std::filesystem::path& file) const;

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <set>
 
+#include "model/biometrics.h"
 #include "model/body.h"
 #include "model/bvh.h"
 #include "model/error.h"
@@ -69,6 +70,27 @@ std::vector<int> evenlySpaced(int n, int k) {
   for (int i = 0; i < k; ++i) out.push_back(static_cast<int>((i + 0.5) * n / k));
   return out;
 }
+
+class BiometricSum {
+ public:
+  void add(const BodyMeasurements& m, const BodyMeasurements& truth) {
+    e_.height_cm += 100 * std::abs(m.height_m - truth.height_m);
+    e_.weight_kg += std::abs(m.weight_kg - truth.weight_kg);
+    e_.chest_cm += 100 * std::abs(m.chest_girth_m - truth.chest_girth_m);
+    e_.waist_cm += 100 * std::abs(m.waist_girth_m - truth.waist_girth_m);
+    e_.hip_cm += 100 * std::abs(m.hip_girth_m - truth.hip_girth_m);
+    ++e_.subjects;
+  }
+  BiometricErrors mean() const {
+    BiometricErrors e = e_;
+    if (e.subjects == 0) return e;
+    for (double* v : {&e.height_cm, &e.weight_kg, &e.chest_cm, &e.waist_cm, &e.hip_cm}) *v /= e.subjects;
+    return e;
+  }
+
+ private:
+  BiometricErrors e_;
+};
 
 // A held-out subject of the synthetic world: its body, and meshes in any pose.
 struct HeldOutSubject {
@@ -151,11 +173,24 @@ ModelEvaluation evaluateModel(const MakehumanData& data, const Database& db,
     skinPoints(rest_tracking, skin, skinningTransforms(data.skeleton, s.body.joint_rest, pose), out);
   };
 
-  // Each held-out subject's shape, from its rest mesh.
+  // Each held-out subject's shape, from its rest mesh, and its measurements.
   std::vector<ShapeCoefficients> shapes(H);
   {
     PoseCoefficients y;
     for (int i = 0; i < H; ++i) model.project(subjects[i].rest, shapes[i], y);
+    const TrackingLandmarks landmarks = trackingLandmarks(data, h.full_vertex);
+    BiometricSum measured, regressed;
+    Vertices rest_mesh;
+    for (int i = 0; i < H; ++i) {
+      const BodyMeasurements truth = measurementsFromJson(
+          nlohmann::json::parse(h.subjects[subjects[i].index].measurements_json),
+          "database subject " + std::to_string(subjects[i].id));
+      model.synthesize(shapes[i], model.restPose(), rest_mesh);
+      measured.add(measureTrackingBody(rest_mesh, model.triangles(), landmarks), truth);
+      if (model.hasMeasurementRegressor()) regressed.add(model.predictMeasurements(shapes[i]), truth);
+    }
+    result.measured_biometrics = measured.mean();
+    result.regressed_biometrics = regressed.mean();
   }
 
   ErrorSet recon_seen, transfer_seen, offset_seen, recon_novel, transfer_novel, offset_novel;

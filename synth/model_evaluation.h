@@ -14,6 +14,7 @@
 // of subject A (projected from A's mesh) on the shape of subject B (projected from B's
 // rest mesh), for A, B in H, against B's exact mesh in exactly A's bone rotations; the
 // vertex-offset baseline B_rest + (A_posed - A_rest) is measured on the same pairs.
+// Biometrics: each held-out subject's shape from its rest mesh, measured two ways (below).
 // Units: millimetres for errors, centimetres / kilograms for biometrics.
 #pragma once
 
@@ -46,9 +47,20 @@ struct ErrorStats {
   int meshes = 0;
 };
 
+// Mean absolute errors of body measurements over the held-out subjects, against what the
+// database recorded of their rest-pose full-resolution bodies (model/measure.h).
+struct BiometricErrors {
+  double height_cm = 0, weight_kg = 0, chest_cm = 0, waist_cm = 0, hip_cm = 0;
+  int subjects = 0;  // 0: not measured (no regressor in the model)
+};
+
 struct ModelEvaluation {
   ErrorStats reconstruction_seen, transfer_seen, offset_transfer_seen;
   ErrorStats reconstruction_novel, transfer_novel, offset_transfer_novel;
+  // Biometrics of each held-out subject's shape x (projected from its rest mesh): measured
+  // on synthesize(x, rest) (model/biometrics.h measureTrackingBody), and predicted from x
+  // by the model's linear regressor.
+  BiometricErrors measured_biometrics, regressed_biometrics;
   std::vector<int> held_out;              // database subject indices
   std::vector<std::string> novel_poses;   // names of the novel poses used
   double synthesis_ms = 0;                // median, a new pose of a known body

@@ -13,5 +13,7 @@ nlohmann::json shapeToJson(const ShapeParameters& shape);
 // Throws embody::Error naming `what` and the field on a missing or mistyped field.
 ShapeParameters shapeFromJson(const nlohmann::json& j, const std::string& what);
 nlohmann::json measurementsToJson(const BodyMeasurements& m);
+// Throws embody::Error naming `what` and the field on a missing or non-numeric field.
+BodyMeasurements measurementsFromJson(const nlohmann::json& j, const std::string& what);
 
 }  // namespace embody

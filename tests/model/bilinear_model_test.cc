@@ -4,7 +4,7 @@
 // projection and rebuild of a training mesh, the rest pose in the pose space, shape and
 // pose separating (pose transfer beats the vertex-offset baseline), 30 % missing pairs
 // and a subject without the rest pose, every variant, the file format and its errors,
-// wrong topologies, and that synthesis allocates nothing once sized.
+// wrong topologies, that synthesis allocates nothing once sized, and the shape cache.
 #include "model/bilinear_model.h"
 
 #include <gtest/gtest.h>
@@ -291,6 +291,16 @@ TEST(BilinearModelTest, SaveLoadRoundTripIsExact) {
   loaded.project(w.db.meshes[4][5], x2, y2);
   EXPECT_EQ(x.x, x2.x);
   EXPECT_EQ(y.y, y2.y);
+  // The measurement regressor (the database has every subject's measurements).
+  ASSERT_TRUE(w.model.hasMeasurementRegressor());
+  ASSERT_TRUE(loaded.hasMeasurementRegressor());
+  const BodyMeasurements ma = w.model.predictMeasurements(x), mb = loaded.predictMeasurements(x);
+  EXPECT_EQ(ma.height_m, mb.height_m);
+  EXPECT_EQ(ma.weight_kg, mb.weight_kg);
+  EXPECT_EQ(ma.hip_girth_m, mb.hip_girth_m);
+  const nlohmann::json truth = nlohmann::json::parse(w.db.header.subjects[4].measurements_json);
+  EXPECT_NEAR(ma.height_m, truth.at("height_m").get<double>(), 0.03);  // a training subject
+  EXPECT_THROW(w.model.predictMeasurements(ShapeCoefficients{Eigen::VectorXd::Zero(1)}), Error);
 }
 
 // Expects load(file) to throw an embody::Error whose message names the file and
@@ -414,6 +424,29 @@ TEST(BilinearModelTest, SynthesizeAllocatesNothingAfterTheFirstCall) {
 #endif
   EXPECT_EQ(out.data(), data);
   EXPECT_TRUE(out.allFinite());
+}
+
+// The last two shapes stay cached: synthesising or projecting another body in between
+// leaves a known body's synthesis bit-identical (and a stale cache would not be).
+TEST(BilinearModelTest, TwoBodiesAlternateWithoutStaleShapes) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const BilinearModel& model = w.model;
+  ShapeCoefficients xa, xb, xc;
+  PoseCoefficients ya, yb, yc;
+  model.project(w.db.meshes[1][3], xa, ya);
+  model.project(w.db.meshes[2][3], xb, yb);
+  Vertices a, b, again;
+  model.synthesize(xa, ya, a);
+  model.synthesize(xb, ya, b);
+  EXPECT_GT(meanErrorMm(a, b), 1.0);  // different bodies
+  model.synthesize(xa, ya, again);
+  EXPECT_EQ(again, a);
+  model.project(w.db.meshes[3][4], xc, yc);  // a third body, many intermediate shapes
+  model.synthesize(xb, ya, again);
+  EXPECT_EQ(again, b);
+  model.synthesize(xa, ya, again);
+  EXPECT_EQ(again, a);
 }
 
 TEST(BilinearModelTest, MarkersAreWhereTheyShouldBe) {
