@@ -87,7 +87,8 @@ mocap="$repo/../shared/data/mocap"
 poses=38
 [ -d "$mocap" ] && poses=78
 recipe="database --subjects 60 --poses $poses --seed 1; train --hold-out 10"
-key=$( (cd "$repo" && find model synth apps -type f \( -name '*.cc' -o -name '*.h' \) | sort | xargs sha1sum;
+key=$( (cd "$repo" && { find model synth -type f \( -name '*.cc' -o -name '*.h' \); \
+          echo apps/cmd_database.cc; echo apps/cmd_train.cc; } | sort | xargs sha1sum;
         echo "$recipe") | sha1sum | cut -d' ' -f1)
 if [ -f "$models/key" ] && [ "$(cat "$models/key")" = "$key" ] && [ -f "$models/default.embodymd" ] \
    && [ -f "$models/seed.embodymd" ]; then
