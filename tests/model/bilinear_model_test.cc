@@ -248,6 +248,15 @@ TEST(BilinearModelTest, EveryVariantLearnsAndSynthesizes) {
         o.pose_space = ps;
         const std::string name = std::string(shapeDefinitionName(sd)) + "/" + poseFrameName(pf) +
                                  "/" + poseSpaceName(ps);
+#if defined(__SANITIZE_ADDRESS__)
+        // Under the sanitizer (ten times slower) every option value once, not every
+        // combination: the seed's, the default's and no-conjugation with the mean shape.
+        const bool seed = sd == ShapeDefinition::kSeedMean && pf == PoseFrame::kFull && ps == PoseSpace::kGlobalPca;
+        const bool ours = sd == ShapeDefinition::kReferencePose && pf == PoseFrame::kDeformationOnly &&
+                          ps == PoseSpace::kPartPca;
+        const bool none = sd == ShapeDefinition::kSeedMean && pf == PoseFrame::kNone && ps == PoseSpace::kPartPca;
+        if (!seed && !ours && !none) continue;
+#endif
         const BilinearModel model = BilinearModel::learn(w.db, o, w.train);
         EXPECT_EQ(model.partCount() == 1, ps == PoseSpace::kGlobalPca) << name;
         Vertices out;

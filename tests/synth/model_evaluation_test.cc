@@ -111,6 +111,7 @@ TEST(ModelEvaluation, BadInputsAreRejected) {
 // subjects, the last 10 held out), with fewer poses than `embody eval model` uses.
 TEST(ModelEvaluation, DefaultModelMeetsTheTargets) {
   EMBODY_REQUIRE_MAKEHUMAN();
+  EMBODY_SKIP_UNDER_SANITIZER();
   if (!fs::exists(defaultModelPath()) || !fs::exists(defaultDatabasePath())) {
     GTEST_SKIP() << "no default model in " << defaultModelPath().parent_path() << ": run scripts/setup.sh";
   }
