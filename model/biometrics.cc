@@ -344,13 +344,7 @@ BodyMeasurements measureTrackingBody(const Vertices& vertices, const Triangles& 
   }
 
   BodyMeasurements m;
-  double lowest = std::numeric_limits<double>::infinity(), highest = -lowest;
-  for (Eigen::Index i = 0; i < triangles.size(); ++i) {
-    const double y = vertices(triangles.data()[i], 1);
-    lowest = std::min(lowest, y);
-    highest = std::max(highest, y);
-  }
-  m.height_m = highest - lowest;
+  m.height_m = usedHeight(vertices, triangles);
 
   // Sections are cut from the capped mesh too: a loop through an uncapped hole would not
   // close and horizontalSection would drop it. The caps' vertices come after the mesh's,

@@ -460,6 +460,17 @@ double convexHullPerimeter(const std::vector<Eigen::Vector2d>& points) {
   return perimeter;
 }
 
+double usedHeight(const Vertices& vertices, const Triangles& triangles) {
+  if (triangles.size() == 0) return 0;
+  double lowest = std::numeric_limits<double>::infinity(), highest = -lowest;
+  for (Eigen::Index i = 0; i < triangles.size(); ++i) {
+    const double y = vertices(triangles.data()[i], 1);
+    lowest = std::min(lowest, y);
+    highest = std::max(highest, y);
+  }
+  return highest - lowest;
+}
+
 BodyMeasurements measureBody(const Vertices& body_vertices, const Triangles& body_triangles,
                              const Skeleton& skeleton, const Vertices& joint_rest) {
   if (body_vertices.rows() == 0 || body_triangles.rows() == 0) {
@@ -478,13 +489,7 @@ BodyMeasurements measureBody(const Vertices& body_vertices, const Triangles& bod
   const BodyAxes axes = bodyAxes(skeleton, joint_rest);
   BodyMeasurements m;
 
-  double lowest = std::numeric_limits<double>::infinity(), highest = -lowest;
-  for (Eigen::Index i = 0; i < body_triangles.size(); ++i) {
-    const double y = body_vertices(body_triangles.data()[i], 1);
-    lowest = std::min(lowest, y);
-    highest = std::max(highest, y);
-  }
-  m.height_m = highest - lowest;
+  m.height_m = usedHeight(body_vertices, body_triangles);
 
   const Mesh closed = closeHoles(body_vertices, body_triangles);
   m.volume_m3 = closedMeshVolume(closed.vertices, closed.triangles);

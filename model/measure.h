@@ -94,6 +94,10 @@ std::vector<std::vector<Eigen::Vector2d>> horizontalSection(const Vertices& vert
                                                             const Triangles& triangles,
                                                             double y);
 
+// Stature of a rest-pose body: highest minus lowest y of the vertices the triangles use
+// (crown to sole; helper geometry outside the triangles is ignored). 0 for no triangles.
+double usedHeight(const Vertices& vertices, const Triangles& triangles);
+
 // Perimeter of the convex hull of 2-D points, metres: the length of a tape measure pulled
 // tight around a section (it bridges concavities such as the cleavage or the small of the
 // back). 0 for fewer than two distinct points; twice the distance for two.

@@ -175,9 +175,9 @@ ModelEvaluation evaluateModel(const MakehumanData& data, const Database& db,
 
   // Each held-out subject's shape, from its rest mesh, and its measurements.
   std::vector<ShapeCoefficients> shapes(H);
+  std::vector<PoseCoefficients> rest_poses(H);  // their fitted rest poses, for the timing below
   {
-    PoseCoefficients y;
-    for (int i = 0; i < H; ++i) model.project(subjects[i].rest, shapes[i], y);
+    for (int i = 0; i < H; ++i) model.project(subjects[i].rest, shapes[i], rest_poses[i]);
     const TrackingLandmarks landmarks = trackingLandmarks(data, h.full_vertex);
     BiometricSum measured, regressed;
     Vertices rest_mesh;
@@ -274,13 +274,8 @@ ModelEvaluation evaluateModel(const MakehumanData& data, const Database& db,
 
   // Synthesis: the tracker's case (a known body, a new pose every frame), and a new body.
   {
-    std::vector<PoseCoefficients> poses;
+    std::vector<PoseCoefficients> poses = rest_poses;
     PoseCoefficients py;
-    ShapeCoefficients px;
-    for (int i = 0; i < H; ++i) {
-      model.project(subjects[i].rest, px, py);
-      poses.push_back(py);
-    }
     if (!db.meshes[subjects[0].index].empty()) {
       for (int p = 0; p < static_cast<int>(h.pose_names.size()) && poses.size() < 16; ++p) {
         if (h.present[subjects[0].index][p]) {
