@@ -339,14 +339,10 @@ E enumFromName(const std::string& name, std::initializer_list<E> values, const c
 bool parseMeasurements(const std::string& text, BodyMeasurements& b) {
   const json j = json::parse(text, nullptr, false);
   if (!j.is_object()) return false;
-  const std::pair<const char*, double*> fields[] = {
-      {"height_m", &b.height_m},           {"weight_kg", &b.weight_kg},
-      {"volume_m3", &b.volume_m3},         {"chest_girth_m", &b.chest_girth_m},
-      {"waist_girth_m", &b.waist_girth_m}, {"hip_girth_m", &b.hip_girth_m}};
-  for (const auto& [name, value] : fields) {
-    const auto it = j.find(name);
-    if (it == j.end() || !it->is_number()) return false;
-    *value = it->get<double>();
+  try {
+    b = measurementsFromJson(j, "measurements");
+  } catch (const Error&) {
+    return false;
   }
   return true;
 }

@@ -100,6 +100,27 @@
 // codes no more shape-invariant (|y_A - y_B| / |y_A| 0.15 for A and B in the same bone
 // rotations). The poses' per-subject variation (up to 30-40 degrees at single joints)
 // swamps the shape-dependent part of the residual in such a regression.
+// Later attempts, each measured on the same 10 held-out subjects with 26 seen poses each
+// (the default's transfer there is 9.8 mm; `embody eval model` picks 16 poses and reads
+// 9.4 mm):
+//  - Pose fit weighted towards rigid triangles (1 / (1 + rho_k / median rho), rho_k the
+//    triangle's mean squared pose stretch over the training samples), meant to keep y
+//    free of the shape-dependent joint residual: 10.2 mm (at weight scale 1), 10.4 mm
+//    (0.2). A's own joint residual is closer to B's than the population's is.
+//  - What the PCA fit leaves, regressed per part on x (first 6-20 coefficients) kron y,
+//    with per-mesh codes: 9.5 mm at best, for a model 3.4 times larger and 0.2 ms more
+//    synthesis.
+//  - y fitted in vertex space (Gauss-Newton through the Poisson rebuild, x fixed):
+//    reconstruction 4.1 -> 0.9 mm, transfer 10.2 -> 10.6 mm (it fits A's own joints).
+//  - The lower torso of the rebuilt mesh aligned exactly to the truth's: 12.1 mm. The
+//    best rigid alignment of the whole mesh, which no method can know, gives 8.8 mm.
+//  - Measured with `embody eval model`: 40 shape components give transfer 9.1 mm (seen)
+//    and 10.6 mm (novel), but projection takes 300 ms instead of 117 ms. kNone with 40
+//    shape components gives 8.7 and 9.6 mm, with synthesis at 0.94 ms and projection
+//    at 410 ms. Coarser parts give 8.4 and 9.1 mm, with synthesis at 1.4 ms; this was
+//    kNone, 40 shape components, 30 parts of 32 components.
+// The trend is coarser parts, more components per part and kNone. The budget is
+// synthesis under 1 ms.
 //
 // Synthesis (the tracker's case, a known body in a new pose): the pose bases are also
 // kept in float and multiplied per part into the maps of that part's triangles while

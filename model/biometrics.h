@@ -11,6 +11,7 @@
 
 #include <Eigen/Core>
 #include <nlohmann/json_fwd.hpp>
+#include <string>
 #include <vector>
 
 #include "model/measure.h"
@@ -132,5 +133,11 @@ class MeasurementRegressor {
   Eigen::VectorXd intercept_;  // 6
   double ridge_ = 0;           // as fitted; kept for the record
 };
+
+// Measurements as databases store them (DatabaseSubject::measurements_json):
+// {"height_m", "weight_kg", "volume_m3", "chest_girth_m", "waist_girth_m", "hip_girth_m"}.
+nlohmann::json measurementsToJson(const BodyMeasurements& m);
+// Throws embody::Error naming `what` and the field on a missing or non-numeric field.
+BodyMeasurements measurementsFromJson(const nlohmann::json& j, const std::string& what);
 
 }  // namespace embody

@@ -6,6 +6,7 @@
 #include <map>
 #include <memory>
 
+#include "model/biometrics.h"
 #include "model/bvh.h"
 #include "model/database.h"
 #include "model/error.h"

@@ -48,27 +48,4 @@ ShapeParameters shapeFromJson(const nlohmann::json& j, const std::string& what) 
   return shape;
 }
 
-nlohmann::json measurementsToJson(const BodyMeasurements& m) {
-  return {{"height_m", m.height_m},           {"weight_kg", m.weight_kg},
-          {"volume_m3", m.volume_m3},         {"chest_girth_m", m.chest_girth_m},
-          {"waist_girth_m", m.waist_girth_m}, {"hip_girth_m", m.hip_girth_m}};
-}
-
-BodyMeasurements measurementsFromJson(const nlohmann::json& j, const std::string& what) {
-  BodyMeasurements m;
-  const auto field = [&](const char* name, double& out) {
-    if (!j.is_object() || !j.contains(name) || !j[name].is_number()) {
-      throw Error(what + ": measurements lack a number '" + name + "'");
-    }
-    out = j[name].get<double>();
-  };
-  field("height_m", m.height_m);
-  field("weight_kg", m.weight_kg);
-  field("volume_m3", m.volume_m3);
-  field("chest_girth_m", m.chest_girth_m);
-  field("waist_girth_m", m.waist_girth_m);
-  field("hip_girth_m", m.hip_girth_m);
-  return m;
-}
-
 }  // namespace embody

@@ -1,4 +1,5 @@
-// Shape parameters <-> JSON, as recordings and databases store them:
+// Shape parameters <-> JSON, as recordings and databases store them (measurements:
+// model/biometrics.h):
 // {"macro": {"gender": .., "age": .., ...}, "modifiers": {"group/target-min|max": v}}.
 #pragma once
 
@@ -12,8 +13,5 @@ namespace embody {
 nlohmann::json shapeToJson(const ShapeParameters& shape);
 // Throws embody::Error naming `what` and the field on a missing or mistyped field.
 ShapeParameters shapeFromJson(const nlohmann::json& j, const std::string& what);
-nlohmann::json measurementsToJson(const BodyMeasurements& m);
-// Throws embody::Error naming `what` and the field on a missing or non-numeric field.
-BodyMeasurements measurementsFromJson(const nlohmann::json& j, const std::string& what);
 
 }  // namespace embody

@@ -218,6 +218,22 @@ TEST(MeasurementRegressorTest, JsonRoundTripIsExact) {
   EXPECT_TRUE(has(m, "not an object")) << m;
 }
 
+TEST(MeasurementsJson, RoundTripsAndNamesTheMissingField) {
+  BodyMeasurements m;
+  m.height_m = 1.75, m.weight_kg = 72.5, m.volume_m3 = 0.0707;
+  m.chest_girth_m = 0.98, m.waist_girth_m = 0.84, m.hip_girth_m = 1.01;
+  const nlohmann::json j = measurementsToJson(m);
+  const BodyMeasurements back = measurementsFromJson(j, "subject 3");
+  EXPECT_EQ(fieldsOf(back), fieldsOf(m));
+  nlohmann::json broken = j;
+  broken.erase("waist_girth_m");
+  EXPECT_ERROR_HAS(measurementsFromJson(broken, "subject 3"), "subject 3: measurements lack a number 'waist_girth_m'");
+  broken = j;
+  broken["weight_kg"] = "heavy";
+  EXPECT_ERROR_HAS(measurementsFromJson(broken, "subject 3"), "'weight_kg'");
+  EXPECT_ERROR_HAS(measurementsFromJson(nlohmann::json::array(), "subject 3"), "'height_m'");
+}
+
 // ---- MakeHuman bodies -----------------------------------------------------------------
 
 class BiometricsBodyTest : public ::testing::Test {
