@@ -227,7 +227,8 @@ TEST(MeasurementsJson, RoundTripsAndNamesTheMissingField) {
   EXPECT_EQ(fieldsOf(back), fieldsOf(m));
   nlohmann::json broken = j;
   broken.erase("waist_girth_m");
-  EXPECT_ERROR_HAS(measurementsFromJson(broken, "subject 3"), "subject 3: measurements lack a number 'waist_girth_m'");
+  EXPECT_ERROR_HAS(measurementsFromJson(broken, "subject 3"),
+                   "subject 3: measurements lack a number 'waist_girth_m'");
   broken = j;
   broken["weight_kg"] = "heavy";
   EXPECT_ERROR_HAS(measurementsFromJson(broken, "subject 3"), "'weight_kg'");

@@ -107,8 +107,9 @@ TEST(ModelEvaluation, BadInputsAreRejected) {
   }
 }
 
-// The acceptance targets of the bilinear model (transfer on seen poses: see below), on the model scripts/setup.sh caches (60
-// subjects, the last 10 held out), with fewer poses than `embody eval model` uses.
+// The acceptance targets of the bilinear model (transfer on seen poses: see below), on
+// the model scripts/setup.sh caches (60 subjects, the last 10 held out), with fewer poses
+// than `embody eval model` uses.
 TEST(ModelEvaluation, DefaultModelMeetsTheTargets) {
   EMBODY_REQUIRE_MAKEHUMAN();
   EMBODY_SKIP_UNDER_SANITIZER();
@@ -131,8 +132,10 @@ TEST(ModelEvaluation, DefaultModelMeetsTheTargets) {
   EXPECT_EQ(e.held_out.size(), 10u);
   EXPECT_LT(e.reconstruction_seen.mean_mm, 5.0);
   // The issue asks for transfer below 8 mm on seen poses; the default reaches 9.4-9.6 mm,
-  // at the formulation's floor for linear-blend-skinned bodies (model/bilinear_model.h).
-  // Until a better formulation lands, this guards what it reaches against regressions.
+  // near the floor of A's exact residuals on B for linear-blend-skinned bodies
+  // (model/bilinear_model.h, which also records what was tried and what came closer at
+  // too high a synthesis cost). Until a better default lands, this guards what it
+  // reaches against regressions.
   // Without ../shared/data the database has MakeHuman's 37 poses only, no CMU motion, and
   // its extreme poses dominate: 12.1 mm there.
   const bool with_motion = std::any_of(db.header.pose_names.begin(), db.header.pose_names.end(),
