@@ -49,6 +49,7 @@ BilinearOptions seedFormulation(const BilinearOptions& like) {
   o.shape_definition = ShapeDefinition::kSeedMean;
   o.pose_frame = PoseFrame::kFull;
   o.pose_space = PoseSpace::kGlobalPca;
+  o.rebuild_rigidity = 0;  // the seed's rebuild weighs triangles by area alone
   return o;
 }
 
@@ -124,7 +125,8 @@ Command addEvalCommand(CLI::App& app) {
     }
     const auto train = [&](const BilinearOptions& o) { return BilinearModel::learn(db, o, training, progress); };
 
-    const ModelEvaluation ours = evaluateModel(data, db, model, options, progress);
+    // The seed's model is loaded (or trained) first, so that a stale or mismatched file
+    // fails before minutes of evaluation.
     BilinearModel seed;
     if (std::filesystem::exists(args->seed_model)) {
       seed = BilinearModel::load(args->seed_model);
@@ -134,6 +136,7 @@ Command addEvalCommand(CLI::App& app) {
     } else {
       seed = train(seedFormulation(model.options()));
     }
+    const ModelEvaluation ours = evaluateModel(data, db, model, options, progress);
     const ModelEvaluation seeds = evaluateModel(data, db, seed, options, progress);
 
     std::printf("held-out subjects: %zu of %zu (database %s); novel poses: %zu\n", ours.held_out.size(),
@@ -158,6 +161,15 @@ Command addEvalCommand(CLI::App& app) {
           }
         }
       }
+    }
+    if (args->variants && model.options().rebuild_rigidity > 0) {
+      // What the rigid rebuild adds: the default with area weights alone.
+      BilinearOptions o = model.options();
+      o.rebuild_rigidity = 0;
+      const std::string name = variantName(o) + ", area-weighted rebuild";
+      const ModelEvaluation e = evaluateModel(data, db, train(o), options, progress);
+      printRow(name, e, false);
+      rows.push_back(rowJson(name, e, false));
     }
     printRow(variantName(seed.options()) + " (the seed's)", seeds, false);
     rows.push_back(rowJson(variantName(seed.options()) + " (the seed's)", seeds, false));

@@ -47,6 +47,9 @@ Command addTrainCommand(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--parts", args->options.parts, "Body parts of the part-wise pose PCA")->capture_default_str();
   sub->add_option("--components-per-part", args->options.components_per_part)->capture_default_str();
+  sub->add_option("--rebuild-rigidity", args->options.rebuild_rigidity,
+                  "Poisson rebuild weight scale for rigid triangles (0: area weights only)")
+      ->capture_default_str();
   sub->add_option("--reference-pose", args->options.reference_pose, "Pose the reference-pose shape is taken from")
       ->capture_default_str();
   sub->add_option("--seed", args->options.seed, "Clustering and randomised-PCA seed")->capture_default_str();

@@ -52,24 +52,26 @@ const Data* data() {
   return d.get();
 }
 
-// Variant argument: 0 default (reference pose, deformation only, part PCA), 1 the seed's
-// (mean shape, full conjugation, global PCA), 2 default with global PCA, 3 default with
-// no conjugation (9 pose parameters per triangle).
+// Variant argument: 0 default (reference pose, no conjugation, part PCA, rigid rebuild),
+// 1 the seed's (mean shape, full conjugation, global PCA, area-weighted rebuild), 2
+// default with global PCA, 3 default with the deformation-only frame (6 pose parameters
+// per triangle instead of 9; the default before the rigid rebuild).
 BilinearOptions variant(int64_t v) {
   BilinearOptions o;
   if (v == 1) {
     o.shape_definition = ShapeDefinition::kSeedMean;
     o.pose_frame = PoseFrame::kFull;
     o.pose_space = PoseSpace::kGlobalPca;
+    o.rebuild_rigidity = 0;
   } else if (v == 2) {
     o.pose_space = PoseSpace::kGlobalPca;
   } else if (v == 3) {
-    o.pose_frame = PoseFrame::kNone;
+    o.pose_frame = PoseFrame::kDeformationOnly;
   }
   return o;
 }
 const char* variantName(int64_t v) {
-  return v == 0 ? "default" : v == 1 ? "seed" : v == 2 ? "global-pca" : "no-conjugation";
+  return v == 0 ? "default" : v == 1 ? "seed" : v == 2 ? "global-pca" : "deformation-only";
 }
 
 std::vector<int> training() {

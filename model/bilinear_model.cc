@@ -231,8 +231,8 @@ void logSym3(const Mat3& S, double* l) {
 }
 // exp L by scaling and squaring: L / 2^s with |L / 2^s|_F <= 1/8, its Taylor series to
 // at most the 5th power (relative error below (1/8)^6 / 720 = 5e-9), squared s times:
-// a few 3x3 products, several times cheaper than an eigen-decomposition (this runs per
-// triangle in kNone's synthesis).
+// a few 3x3 products, several times cheaper than an eigen-decomposition (kNone's
+// projection; synthesis uses expSym3Times below).
 Mat3 expSym3(const double* l) {
   Mat3 L;
   L << l[0], l[1], l[3], l[1], l[2], l[4], l[3], l[4], l[5];
@@ -251,6 +251,27 @@ Mat3 expSym3(const double* l) {
   for (int j = order - 1; j >= 1; --j) E = I + (L * E) / j;
   for (int i = 0; i < squarings; ++i) E = (E * E).eval();
   return E;
+}
+// exp(L) C for a 3x2 C: below |L|_F = 1 Horner's rule on C directly, with as many terms
+// as |L| needs for a truncation error below 1e-9 |C| (no squaring, and 3x2 instead of
+// 3x3 products); above, expSym3.
+Eigen::Matrix<double, 3, 2> expSym3Times(const double* l, const Eigen::Matrix<double, 3, 2>& C) {
+  const double n2 = l[0] * l[0] + l[2] * l[2] + l[5] * l[5] + 2 * (l[1] * l[1] + l[3] * l[3] + l[4] * l[4]);
+  if (n2 >= 1) return expSym3(l) * C;
+  // Smallest m with n^(m+1) / (m+1)! < 1e-9, tabulated by |L|^2.
+  const int order = n2 < 1e-6 ? 2 : n2 < 1e-4 ? 3 : n2 < 2.5e-3 ? 5 : n2 < 0.0156 ? 6 : n2 < 0.0625 ? 7 : n2 < 0.25 ? 9 : 12;
+  const double a = l[0], b = l[1], c = l[2], d = l[3], e = l[4], f = l[5];
+  Eigen::Matrix<double, 3, 2> W = C;
+  for (int j = order; j >= 1; --j) {
+    const double s = 1.0 / j;
+    for (int col = 0; col < 2; ++col) {
+      const double w0 = W(0, col), w1 = W(1, col), w2 = W(2, col);
+      W(0, col) = C(0, col) + s * (a * w0 + b * w1 + d * w2);
+      W(1, col) = C(1, col) + s * (b * w0 + c * w1 + e * w2);
+      W(2, col) = C(2, col) + s * (d * w0 + e * w1 + f * w2);
+    }
+  }
+  return W;
 }
 // The smallest eigenvalue of exp L (2-D): exp(m - r).
 double minStretch2(const double* l) {
@@ -373,6 +394,9 @@ void BilinearOptions::Check() const {
   if (parts < 1) throw Error("bilinear model: parts must be positive");
   if (!(part_position_weight >= 0)) throw Error("bilinear model: negative part_position_weight");
   if (components_per_part < 1) throw Error("bilinear model: components_per_part must be positive");
+  if (!(rebuild_rigidity >= 0) || !std::isfinite(rebuild_rigidity)) {
+    throw Error("bilinear model: rebuild_rigidity must be finite and non-negative");
+  }
   if (shape_definition == ShapeDefinition::kReferencePose && reference_pose.empty()) {
     throw Error("bilinear model: empty reference_pose");
   }
@@ -424,6 +448,7 @@ struct BilinearModel::Impl {
   std::vector<Part> parts;
   int pose_components = 0;
   MeasurementRegressor measurements;  // empty: none
+  std::vector<double> rebuild_weight;  // #F multipliers of the Poisson area weights; empty: 1
 
   // Derived from the above (at learn and load).
   std::unique_ptr<TriangleTemplate> tmpl;
@@ -448,6 +473,8 @@ struct BilinearModel::Impl {
   mutable TriangleParameters mesh_rot, mesh_def;
   mutable Eigen::VectorXd s_est, p_est, x_prev, y_prev, resid, omega;
   mutable Eigen::MatrixXd weighted_basis;
+  mutable Eigen::LDLT<Eigen::MatrixXd> normal_ldlt;  // shapeStep's last normal matrix
+  mutable bool normal_ready = false;
 
   int F() const { return static_cast<int>(triangles.rows()); }
   const Mat3& Q(int k) const { return tmpl->template_rotation[k]; }
@@ -456,7 +483,11 @@ struct BilinearModel::Impl {
 
   void buildDerived() {
     if (!tmpl) tmpl = std::make_unique<TriangleTemplate>(template_vertices, triangles);
-    if (!poisson) poisson = std::make_unique<PoissonRebuild>(*tmpl);
+    if (!poisson) {
+      PoissonOptions po;
+      po.triangle_weights = rebuild_weight;
+      poisson = std::make_unique<PoissonRebuild>(*tmpl, po);
+    }
     const int n = F();
     double mean_area = 0;
     for (double a : tmpl->area) mean_area += a;
@@ -471,11 +502,14 @@ struct BilinearModel::Impl {
       s[0] = s[1] = s[2] = r2 * w2;
       s[3] = w2, s[4] = o2 * w2, s[5] = w2;
       double* p = pose_w2.data() + pose_dims * k;
-      p[0] = p[1] = p[2] = r2 * w2;
+      // The pose PCA and fit weigh triangles as the rebuild does (rebuild_weight): their
+      // least squares then approximate the rebuilt mesh's error.
+      const double pw2 = rebuild_weight.empty() ? w2 : w2 * rebuild_weight[k];
+      p[0] = p[1] = p[2] = r2 * pw2;
       if (pose_dims == 6) {
-        p[3] = w2, p[4] = o2 * w2, p[5] = w2;
+        p[3] = pw2, p[4] = o2 * pw2, p[5] = pw2;
       } else {  // xx, xy, yy, xz, yz, zz
-        p[3] = w2, p[4] = o2 * w2, p[5] = w2, p[6] = o2 * w2, p[7] = o2 * w2, p[8] = w2;
+        p[3] = pw2, p[4] = o2 * pw2, p[5] = pw2, p[6] = o2 * pw2, p[7] = o2 * pw2, p[8] = pw2;
       }
     }
     int offset = 0;
@@ -581,7 +615,7 @@ struct BilinearModel::Impl {
       const Mat2 SD = expSym2(p + 3) * st.def[k];
       cols.noalias() = (Rp * st.rot[k].leftCols<2>()) * SD;
     } else {
-      const Eigen::Matrix<double, 3, 2> ES = expSym3(p + 3) * st.none_cols[k];
+      const Eigen::Matrix<double, 3, 2> ES = expSym3Times(p + 3, st.none_cols[k]);
       cols.noalias() = fastRotationExp(r) * (Q(k) * ES);
     }
     A.leftCols<2>() = cols;
@@ -618,7 +652,12 @@ struct BilinearModel::Impl {
       double neg[6];
       for (int c = 0; c < 6; ++c) neg[c] = -p[3 + c];
       const Mat3 Einv = expSym3(neg);
-      conditioning = std::min(1.0, 1.0 / Einv.eigenvalues().real().maxCoeff());
+      // exp's smallest eigenvalue, exp(min eig L): L's eigenvalues in closed form.
+      Mat3 L;
+      L << p[3], p[4], p[6], p[4], p[5], p[7], p[6], p[7], p[8];
+      Eigen::SelfAdjointEigenSolver<Mat3> eig;
+      eig.computeDirect(L, Eigen::EigenvaluesOnly);
+      conditioning = std::min(1.0, std::exp(eig.eigenvalues()(0)));
       const Eigen::Matrix<double, 3, 2> M =
           Q(k) * Einv * Q(k).transpose() * fastRotationExp(r).transpose() * A;
       Mat3 U;
@@ -777,7 +816,7 @@ struct BilinearModel::Impl {
   // the pose stretch, so a crushed triangle's is unreliable) times a Cauchy weight of
   // its distance from the current shape (kRobustScale, weighted units): a few
   // triangles whose pose the PCA misses badly cannot drag x away.
-  void shapeStep(const Eigen::VectorXd& y, Eigen::VectorXd& x) const {
+  void shapeStep(const Eigen::VectorXd& y, Eigen::VectorXd& x, bool exact = true) const {
     constexpr double kRobustScale = 0.25;
     poseVector(y);
     const Eigen::VectorXd& s_now = shapeVector();
@@ -804,15 +843,27 @@ struct BilinearModel::Impl {
       x.resize(0);
       return;
     }
-    // (B^T Omega B + eps I) x = B^T Omega (s - mean).
+    // (B^T Omega B + eps I) x = B^T Omega (s - mean). The normal matrix (6F x Ks^2, most
+    // of a projection's time) is formed only when `exact`; otherwise the last one
+    // preconditions one refinement step from the current shape x,
+    //   x += N^-1 B^T Omega (s - (mean + B x)),
+    // whose fixed point is the same weighted solution (the weights settle in a few
+    // iterations, so the projection loop converges to it as before).
+    if (!exact && normal_ready && x.size() == ks) {
+      resid = (s_est - s_now).cwiseProduct(omega);
+      x.noalias() += normal_ldlt.solve(shape_basis.transpose() * resid);
+      return;
+    }
     if (weighted_basis.rows() != shape_basis.rows() || weighted_basis.cols() != ks) {
       weighted_basis.resize(shape_basis.rows(), ks);
     }
     weighted_basis = omega.asDiagonal() * shape_basis;
     Eigen::MatrixXd normal = shape_basis.transpose() * weighted_basis;
     normal.diagonal().array() += 1e-9 * std::max(1.0, normal.diagonal().maxCoeff());
+    normal_ldlt.compute(normal);
+    normal_ready = true;
     const Eigen::VectorXd rhs = weighted_basis.transpose() * (s_est - shape_mean);
-    x = normal.ldlt().solve(rhs);
+    x = normal_ldlt.solve(rhs);
   }
 
   void checkMesh(const Vertices& mesh, const char* who) const {
@@ -1131,6 +1182,38 @@ BilinearModel BilinearModel::learn(const Database& db, const BilinearOptions& op
     }
   }
 
+  // Rebuild weights (BilinearOptions::rebuild_rigidity): s_k, the mean over the samples
+  // of the Frobenius norm of triangle k's pose log-stretch (off-diagonals twice).
+  m.rebuild_weight.clear();
+  if (options.rebuild_rigidity > 0) {
+    std::vector<double> stretch(F);
+    Eigen::ArrayXf square(n);
+    const int stretch_dims = pd - 3;
+    for (int k = 0; k < F; ++k) {
+      square.setZero();
+      for (int c = 0; c < stretch_dims; ++c) {
+        const int col = pd * k + 3 + c;
+        // 2x2: xx, xy, yy; 3x3: xx, xy, yy, xz, yz, zz.
+        const bool off_diagonal = c == 1 || c == 3 || c == 4;
+        square += (off_diagonal ? 2.0f : 1.0f) *
+                  (X.col(col).array() - static_cast<float>(m.pose_centre(col))).square();
+      }
+      stretch[k] = square.sqrt().cast<double>().mean();
+    }
+    std::vector<double> sorted = stretch;
+    std::nth_element(sorted.begin(), sorted.begin() + F / 2, sorted.end());
+    const double scale = options.rebuild_rigidity * sorted[F / 2];
+    if (scale > 0) {
+      m.rebuild_weight.resize(F);
+      for (int k = 0; k < F; ++k) {
+        const double r = stretch[k] / scale;
+        m.rebuild_weight[k] = 1 / (1 + r * r);
+      }
+      m.poisson.reset();
+      m.buildDerived();  // the Poisson factor and the pose PCA's weights with them
+    }
+  }
+
   // Parts.
   m.triangle_part.assign(F, 0);
   int part_count = 1;
@@ -1277,7 +1360,7 @@ int BilinearModel::project(const Vertices& mesh, ShapeCoefficients& x, PoseCoeff
     m.y_prev = y.y;
     G = m.toBody();
     m.poseStep(y.y);
-    m.shapeStep(y.y, x.x);
+    m.shapeStep(y.y, x.x, /*exact=*/(it & (it - 1)) == 0);  // iterations 1, 2, 4, 8, ...
     scratch = m.updateShape(x.x, scratch) || scratch;
     double change = 0;
     if (x.x.size()) change = std::max(change, (x.x - m.x_prev).cwiseAbs().maxCoeff());
@@ -1330,7 +1413,7 @@ void BilinearModel::projectShape(const Vertices& mesh, const PoseCoefficients& y
   for (int it = 0; it < 30; ++it) {
     m.x_prev = x.x;
     G = m.toBody();
-    m.shapeStep(y.y, x.x);
+    m.shapeStep(y.y, x.x, /*exact=*/((it + 1) & it) == 0);  // iterations 1, 2, 4, 8, ...
     scratch = m.updateShape(x.x, scratch) || scratch;
     if (x.x.size() == 0 || (x.x - m.x_prev).cwiseAbs().maxCoeff() < 1e-7) break;
   }
@@ -1356,6 +1439,7 @@ int BilinearModel::triangleCount() const { return impl_->F(); }
 const Vertices& BilinearModel::templateVertices() const { return impl_->template_vertices; }
 const std::vector<int>& BilinearModel::fullVertex() const { return impl_->full_vertex; }
 const std::vector<int>& BilinearModel::triangleParts() const { return impl_->triangle_part; }
+const std::vector<double>& BilinearModel::rebuildWeights() const { return impl_->rebuild_weight; }
 int BilinearModel::partCount() const { return static_cast<int>(impl_->parts.size()); }
 int BilinearModel::shapeComponentCount() const {
   return static_cast<int>(impl_->shape_basis.cols());
@@ -1409,6 +1493,7 @@ void BilinearModel::save(const std::filesystem::path& file) const {
                        {"components_per_part", o.components_per_part},
                        {"part_position_weight", o.part_position_weight},
                        {"reference_pose", o.reference_pose},
+                       {"rebuild_rigidity", o.rebuild_rigidity},
                        {"seed", o.seed}};
   header["resolution"] = m.resolution;
   header["vertex_count"] = m.template_vertices.rows();
@@ -1428,6 +1513,7 @@ void BilinearModel::save(const std::filesystem::path& file) const {
   header["part_triangles"] = part_triangles;
   header["part_total_variance"] = part_total;
   header["shape_total_variance"] = m.shape_total_variance;
+  header["rebuild_weights"] = !m.rebuild_weight.empty();
 
   header["bone_names"] = m.bone_names;
   header["pose_names"] = m.pose_names;
@@ -1460,6 +1546,7 @@ void BilinearModel::save(const std::filesystem::path& file) const {
     w.putArray(part.basis.data(), part.basis.size());
     w.putArray(part.variances.data(), part.variances.size());
   }
+  w.putArray(m.rebuild_weight.data(), m.rebuild_weight.size());
   const uint64_t hash = fnv1a(w.buffer().data(), w.buffer().size());
   w.put<uint64_t>(hash);
 
@@ -1499,6 +1586,7 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
   int V = 0, F = 0, C = 0, Ks = 0, K = 0;
   std::vector<int> part_components, part_triangles;
   std::vector<double> part_total;
+  bool rebuild_weights = false;
   try {
     const json& o = header.at("options");
     BilinearOptions& opt = m.options;
@@ -1519,6 +1607,7 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
     opt.components_per_part = o.at("components_per_part").get<int>();
     opt.part_position_weight = o.at("part_position_weight").get<double>();
     opt.reference_pose = o.at("reference_pose").get<std::string>();
+    opt.rebuild_rigidity = o.at("rebuild_rigidity").get<double>();
     opt.seed = o.at("seed").get<uint64_t>();
     m.resolution = header.at("resolution").get<std::string>();
     m.bone_names = header.at("bone_names").get<std::vector<std::string>>();
@@ -1538,6 +1627,7 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
     part_triangles = header.at("part_triangles").get<std::vector<int>>();
     part_total = header.at("part_total_variance").get<std::vector<double>>();
     m.shape_total_variance = header.at("shape_total_variance").get<double>();
+    rebuild_weights = header.at("rebuild_weights").get<bool>();
     if (header.contains("measurement_regressor")) {
       try {
         m.measurements = MeasurementRegressor::fromJson(header.at("measurement_regressor"));
@@ -1574,6 +1664,7 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
     expected +=
         8ull * (static_cast<uint64_t>(m.pose_dims) * part_triangles[q] + 1) * part_components[q];
   }
+  if (rebuild_weights) expected += 8ull * F;
   expected += 8;  // the hash
   if (triangle_sum != F) throw Error(what + ": inconsistent header (part sizes)");
   if (data.size() < expected) {
@@ -1635,6 +1726,10 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
     part.variances.resize(part_components[q]);
     r.getArray(part.variances.data(), part_components[q], "pose variances");
     part.total_variance = part_total[q];
+  }
+  if (rebuild_weights) {
+    m.rebuild_weight.resize(F);
+    r.getArray(m.rebuild_weight.data(), F, "rebuild weights");
   }
   if (r.pos() + 8 != data.size()) {
     throw Error(what + ": " + std::to_string(data.size() - r.pos() - 8) +

@@ -38,13 +38,24 @@
 // rotation. The pose parameters per triangle (Eqs. 4-6, by PoseFrame):
 //  - kFull (the seed's): the rotation log(R_p) conjugated, expressed in the shape's axes
 //    R_srel^T log(R_p) (R_srel = R_s Q^T; the log of R_srel^T R_p R_srel), and log Sym;
-//  - kDeformationOnly (default): log(R_p) in world axes, and log Sym;
-//  - kNone: log(R_p) in world axes, and the stretch R_s Sym R_s^T unconjugated, in the
-//    template triangle's axes Q^T (.) Q: the 6 entries of the log of a symmetric 3x3
-//    (9 parameters; synthesis is slower, an eigen-decomposition per triangle).
+//  - kDeformationOnly: log(R_p) in world axes, and log Sym;
+//  - kNone (default): log(R_p) in world axes, and the stretch R_s Sym R_s^T
+//    unconjugated, in the template triangle's axes Q^T (.) Q: the 6 entries of the log
+//    of a symmetric 3x3 (9 parameters; synthesis exponentiates it by Horner's rule
+//    applied to the shape's two in-plane columns, no eigen-decomposition).
 // The residual is identity (all 0) for a subject's own reference pose.
 // Synthesis re-applies it in the same frame: A = exp(r_world) R_s Sym D_s (kNone:
 // A = exp(r) Q E Q^T R_s D_s), then the Poisson rebuild (poisson.h), factored once.
+//
+// Rigid rebuild (rebuild_rigidity). The Poisson rebuild weighs triangle k by its area
+// times 1 / (1 + (s_k / (c median s))^2), s_k the mean over the training samples of the
+// Frobenius norm of its pose log-stretch, c = 1.5. A pose taken from one body and applied
+// to another has maps that do not quite fit together at the joints (the skin's
+// deformation there depends on the body, below); with area weights alone the least
+// squares spread that misfit over the limbs, which turns them, and the error grows
+// towards the hands. The rigid triangles' gradients are right for any body, so they now
+// win and the joints take up the misfit. The weights are the model's (stored in the
+// file): they depend only on the topology, so the factor is still computed once.
 //
 // Global rotation. A mesh's body_to_world rotation G is the quaternion mean, weighted by
 // template area, of R_rel R_srel^T over the core triangles (template triangles of the
@@ -57,7 +68,8 @@
 // PCA (model/pca.h). Parameters are weighted before PCA, so that its least squares are
 // approximately squared vertex error: each triangle by sqrt(area_k / mean area), rotation
 // logs by 2 (a rotation vector's units: radians), symmetric off-diagonal entries by
-// sqrt(2) (Frobenius). Shape: the subjects' parameters centred on their mean. Pose: all
+// sqrt(2) (Frobenius); the pose's also by the square root of the triangle's rebuild
+// weight (below), as the rebuild weighs its error. Shape: the subjects' parameters centred on their mean. Pose: all
 // present (subject, pose) pairs' residuals, centred on the mean REFERENCE-pose residual
 // (exactly identity for kReferencePose), so y = 0 is the rest pose for every variant
 // and the pose space contains it exactly. kGlobalPca: one PCA of all triangles
@@ -79,15 +91,19 @@
 // pose stretch, squared) times a Cauchy weight of its distance from the current shape,
 // so that a few triangles whose pose the PCA misses cannot drag x away. G, y and x are
 // updated in turn from x = 0 until the largest change of x and y is below the
-// tolerance; a last y-step makes y exact for the final x.
+// tolerance; a last y-step makes y exact for the final x. The x-step's weighted normal
+// matrix (6F x Ks^2 operations, most of the time) is formed at iterations 1, 2, 4, 8,
+// ... only; in between it preconditions one refinement step from the current x, which
+// has the same fixed point (a kNone model with 40 shape components: 500 -> 220 ms, the
+// coefficients equal to 1e-6).
 //
 // What the formulation cannot do (measured on 5 held-out subjects of a 60-subject
 // database, 77 poses each): the pose residual of linear-blend-skinned bodies depends on
 // the body at the joints, so even the EXACT residuals of subject A (a lossless model of
 // A and B alone) applied to subject B leave 9.7 mm mean vertex error (kDeformationOnly;
 // kNone 8.9 mm, kFull 14.3 mm; 12-13 mm for the most different pairs), against 30 mm
-// for the vertex-offset baseline. The default part-wise model comes within 0.3 mm of
-// that floor. Re-aligning the rebuilt core to the body frame did not help, nor did a
+// for the vertex-offset baseline. The kDeformationOnly part-wise model came within
+// 0.3 mm of that floor. Re-aligning the rebuilt core to the body frame did not help, nor did a
 // pose basis that depends on the shape, W_p(x) = B_p0 + sum_s x_s B_ps, with B_ps learned
 // from the subject x pose grid (the subjects of one pose name sharing its code). On 10
 // held-out subjects of the 60-subject database (6 seen poses each; default transfer
@@ -121,6 +137,26 @@
 //    kNone, 40 shape components, 30 parts of 32 components.
 // The trend is coarser parts, more components per part and kNone. The budget is
 // synthesis under 1 ms.
+// What reached the 8 mm target (same 10 held-out subjects, `embody eval model`): the
+// rigid rebuild above, with the pose PCA weighted alike. Its floor first: A's exact
+// deformation-transfer maps (Sumner and Popovic's, the normal as fourth vertex) on B's
+// rest triangles, 16 seen poses each, rebuild to 7.86 mm with area weights and 7.29 mm
+// with the rigid weights (c = 1 or 2; 7.49 to 7.61 mm with the weight's exponent 1,
+// 7.37 to 8.70 mm with exponent 4). In the models (transfer, seen / novel):
+//  - kDeformationOnly, 20 shape components, 60 parts x 16: 9.4 / 10.9 -> 8.5 / 9.3 mm;
+//  - kNone, 40 shape components, 60 x 16: 8.7 / 9.6 -> 7.9 / 8.5 mm, and with the pose
+//    PCA and fit weighted by the rebuild weights (the default) 7.7 / 8.5 mm,
+//    reconstruction 3.4 / 4.0 mm; over all 77 seen poses (770 meshes) 7.95 mm, against
+//    8.2 mm without that weighting;
+//  - the same with 30 parts x 32: 7.9 / 8.2 mm unweighted for 0.1 ms more synthesis,
+//    and about as much gain from the weighting;
+//  - c between 0.7 and 1.5 changes transfer by 0.02 mm; the stretch's spread across
+//    subjects within a pose name instead of its mean magnitude (aimed at the
+//    body-dependent part) 0.04 mm more; weighting the shape PCA alike, nothing;
+//  - B's rebuild rigidly aligned to A's mesh afterwards: 1 mm worse.
+// On the database without motion capture (MakeHuman's 37 poses), kNone with 40 shape
+// components: 9.3 / 9.9 mm with area weights, 8.4 / 8.7 mm with the rigid rebuild
+// (before the weighted pose PCA).
 //
 // Synthesis (the tracker's case, a known body in a new pose): the pose bases are also
 // kept in float and multiplied per part into the maps of that part's triangles while
@@ -136,19 +172,21 @@
 // body stays cached while another body is synthesised or projected in between. After
 // the first call of a given size, synthesize allocates nothing.
 //
-// Model file "EMBODYMD" version 1, little-endian:
+// Model file "EMBODYMD" version 2 (version 1 had no rebuild weights), little-endian:
 //   char[8]   magic "EMBODYMD"
-//   uint32    version (1)
+//   uint32    version (2)
 //   uint32    header_bytes
 //   char[header_bytes]  JSON header (UTF-8): options {shape_definition "seed-mean" |
 //             "reference-pose", pose_frame "full" | "deformation-only" | "none",
 //             pose_space "global-pca" | "part-pca", shape_components, pose_components,
-//             parts, components_per_part, part_position_weight, reference_pose, seed},
+//             parts, components_per_part, part_position_weight, reference_pose,
+//             rebuild_rigidity, seed},
 //             resolution,
 //             vertex_count, triangle_count, core_triangle_count, pose_dims (6 or 9 per
 //             triangle), shape_components (actual), part_count, part_components [K],
 //             part_triangles [K] (triangles per part),
-//             shape_total_variance, part_total_variance [K], bone_names, pose_names,
+//             shape_total_variance, part_total_variance [K], rebuild_weights (bool:
+//             whether the array below is present), bone_names, pose_names,
 //             training_subjects (database subject ids), markers {head_top, left_hand,
 //             right_hand, left_foot, right_foot, pelvis} (vertex ids),
 //             measurement_regressor (optional: MeasurementRegressor::toJson, absent or
@@ -167,6 +205,8 @@
 //     float64 basis [pose_dims n_p x part_components[p]], column-major, unweighted; rows:
 //             the part's triangles in increasing index, pose_dims each
 //     float64 variances [part_components[p]]
+//   float64   rebuild_weights [triangle_count]      (if rebuild_weights: the Poisson
+//             rebuild's multipliers of the triangle areas)
 //   uint64    FNV-1a 64-bit hash of every byte before it
 // load() throws embody::Error naming the file on a wrong magic, an unknown version, a
 // truncated or overlong file, a bad hash (corruption) or inconsistent header fields.
@@ -187,7 +227,7 @@
 
 namespace embody {
 
-inline constexpr uint32_t kModelVersion = 1;
+inline constexpr uint32_t kModelVersion = 2;
 
 // How a subject's shape S_jk is defined from its meshes.
 enum class ShapeDefinition {
@@ -213,9 +253,9 @@ const char* poseSpaceName(PoseSpace s);              // "global-pca", "part-pca"
 
 struct BilinearOptions {
   ShapeDefinition shape_definition = ShapeDefinition::kReferencePose;
-  PoseFrame pose_frame = PoseFrame::kDeformationOnly;
+  PoseFrame pose_frame = PoseFrame::kNone;
   PoseSpace pose_space = PoseSpace::kPartPca;
-  int shape_components = 20;
+  int shape_components = 40;
   int pose_components = 40;  // global PCA
   int parts = 60;            // part-wise PCA (k of the clustering)
   int components_per_part = 16;
@@ -224,6 +264,12 @@ struct BilinearOptions {
   // log-quaternion difference of this many radians per sample (compact parts).
   double part_position_weight = 1.0;
   std::string reference_pose = "rest";
+  // Poisson rebuild weights: triangle k's area times 1 / (1 + (s_k / (c median s))^2),
+  // s_k its mean pose log-stretch over the training samples and c this scale, so that
+  // the rigid triangles (limbs, most of the torso) keep their gradients where a pose's
+  // maps disagree, and the stretching ones at the joints take up the difference. 0:
+  // area weights only. See "Rigid rebuild" above.
+  double rebuild_rigidity = 1.5;
   uint64_t seed = 1;   // clustering initialisation, randomised PCA
   void Check() const;  // throws embody::Error on a value out of range
 };
@@ -302,6 +348,9 @@ class BilinearModel {
   int shapeComponentCount() const;
   int poseComponentCount() const;                 // all parts'
   const std::vector<int>& coreTriangles() const;  // what the global rotation is read from
+  // The Poisson rebuild's multipliers of the triangle areas, in (0, 1] (empty: area
+  // weights alone; BilinearOptions::rebuild_rigidity).
+  const std::vector<double>& rebuildWeights() const;
   const ModelMarkers& markers() const;
   const std::vector<std::string>& boneNames() const;  // the database's
   const std::vector<std::string>& poseNames() const;  // the database's

@@ -4,6 +4,7 @@
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 #include <string>
 
@@ -35,7 +36,7 @@ struct PoissonRebuild::Impl {
   Triangles triangles;
   std::vector<Matrix32> W;       // #F: [[-1, -1], [1, 0], [0, 1]] C_k^-1, 1/m
   std::vector<Matrix32> area_W;  // #F: area_k W_k, m
-  std::vector<double> area;      // #F, m^2
+  std::vector<double> area;      // #F: w_k area_k (the options' triangle weights), m^2
   // Unknown (row of the reduced, possibly permuted system) of each vertex; -1 pinned.
   std::vector<int> unknown;
   int n = 0;                   // unknowns
@@ -96,6 +97,20 @@ PoissonRebuild::Impl::Impl(const TriangleTemplate& tmpl, const PoissonOptions& o
   W.resize(F);
   area_W.resize(F);
   area = tmpl.area;
+  if (!options.triangle_weights.empty()) {
+    if (static_cast<int>(options.triangle_weights.size()) != F) {
+      throw Error("PoissonRebuild: " + std::to_string(options.triangle_weights.size()) +
+                  " triangle weights for " + std::to_string(F) + " triangles");
+    }
+    for (int k = 0; k < F; ++k) {
+      const double w = options.triangle_weights[k];
+      if (!(w > 0) || !std::isfinite(w)) {
+        throw Error("PoissonRebuild: triangle " + std::to_string(k) + " has weight " +
+                    std::to_string(w) + " (must be positive and finite)");
+      }
+      area[k] *= w;
+    }
+  }
   Matrix32 G;
   G << -1, -1, 1, 0, 0, 1;
   for (int k = 0; k < F; ++k) {

@@ -54,6 +54,11 @@ struct PoissonOptions {
   // Eigen 0.30 ms, supernodal 0.44 ms (these meshes' factors are too sparse for the
   // supernodal BLAS kernels to pay off), hence the default.
   Solver solver = Solver::kAuto;
+  // Per-triangle multipliers w_k of the energy's area weights (empty: all 1), so that
+  // E(X) = sum_k w_k area_k ||J_k(X) - A_k [I2; 0]||_F^2: where the maps disagree with
+  // one another, the triangles of larger weight keep their gradients. Positive and
+  // finite, one per triangle; the constructor throws embody::Error otherwise.
+  std::vector<double> triangle_weights;
 };
 
 class PoissonRebuild {

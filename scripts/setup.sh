@@ -86,7 +86,8 @@ models="$cache/models"
 mocap="$repo/../shared/data/mocap"
 poses=38
 [ -d "$mocap" ] && poses=78
-recipe="database --subjects 60 --poses $poses --seed 1; train --hold-out 10"
+seed_flags="--shape seed-mean --pose-frame full --pose-space global-pca --rebuild-rigidity 0"
+recipe="database --subjects 60 --poses $poses --seed 1; train --hold-out 10; seed: $seed_flags"
 key=$( (cd "$repo" && { find model synth -type f \( -name '*.cc' -o -name '*.h' \); \
           echo apps/cmd_database.cc; echo apps/cmd_train.cc; } | sort | xargs sha1sum;
         echo "$recipe") | sha1sum | cut -d' ' -f1)
@@ -101,7 +102,7 @@ else
   echo "database: 60 subjects x $poses poses"
   "$embody" train --database "$models/default.embodydb" --hold-out 10 --out "$models/default.embodymd"
   "$embody" train --database "$models/default.embodydb" --hold-out 10 --out "$models/seed.embodymd" \
-    --shape seed-mean --pose-frame full --pose-space global-pca
+    $seed_flags
   echo "$key" > "$models/key"
 fi
 echo "ready: $build/apps/embody"

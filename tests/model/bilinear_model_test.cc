@@ -221,15 +221,19 @@ TEST(BilinearModelTest, MissingPairsDegradeGracefully) {
   std::cout << "held-out reconstruction: complete database " << full << " mm, 30 % dropped "
             << partial << " mm\n";
   EXPECT_LT(partial, 1.5 * full + 2.0);
-  // The subject without its rest mesh: its estimated shape rebuilds the true rest mesh.
-  ShapeCoefficients x;
-  model.projectShape(w.db.meshes[2][0], model.restPose(), x);
-  Vertices out;
-  model.synthesize(x, model.restPose(), out);
-  const double rest_mm = meanErrorMm(out, w.db.meshes[2][0]);
+  // The subject without its rest mesh: its estimated shape (in the training set) rebuilds
+  // its true rest mesh better than the shape space fits a subject it never saw.
+  const auto restMm = [&](int subject) {
+    ShapeCoefficients x;
+    model.projectShape(w.db.meshes[subject][0], model.restPose(), x);
+    Vertices out;
+    model.synthesize(x, model.restPose(), out);
+    return meanErrorMm(out, w.db.meshes[subject][0]);
+  };
+  const double rest_mm = restMm(2), unseen_mm = restMm(kHeldOut);
   std::cout << "rest mesh of the subject whose rest was dropped, from its estimated shape: "
-            << rest_mm << " mm\n";
-  EXPECT_LT(rest_mm, 4.0);
+            << rest_mm << " mm (a held-out subject's: " << unseen_mm << " mm)\n";
+  EXPECT_LT(rest_mm, unseen_mm);
   // Transfer still beats the offset baseline.
   double model_mm, offset_mm;
   transferMm(model, w.db, 0, kHeldOut, 6, model_mm, offset_mm);
@@ -286,6 +290,7 @@ TEST(BilinearModelTest, SaveLoadRoundTripIsExact) {
   EXPECT_EQ(loaded.trainingSubjects().size(), w.train.size());
   EXPECT_EQ(loaded.markers().head_top, w.model.markers().head_top);
   EXPECT_EQ(loaded.options().parts, w.model.options().parts);
+  EXPECT_EQ(loaded.options().rebuild_rigidity, w.model.options().rebuild_rigidity);
   EXPECT_DOUBLE_EQ(loaded.poseExplainedVariance(), w.model.poseExplainedVariance());
   ShapeCoefficients x;
   PoseCoefficients y;
@@ -343,8 +348,8 @@ TEST(BilinearModelTest, BadModelFilesGiveClearErrors) {
   magic[0] = 'X';
   expectLoadError(write("magic.embodymd", magic), "magic");
   std::string version = bytes;
-  version[8] = 2;  // uint32 version, little-endian
-  expectLoadError(write("version.embodymd", version), "version 2");
+  version[8] = static_cast<char>(kModelVersion + 1);  // uint32 version, little-endian
+  expectLoadError(write("version.embodymd", version), "version " + std::to_string(kModelVersion + 1));
   expectLoadError(write("truncated.embodymd", bytes.substr(0, bytes.size() / 2)), "truncated");
   expectLoadError(write("tiny.embodymd", bytes.substr(0, 10)), "truncated");
   std::string corrupt = bytes;
@@ -404,6 +409,9 @@ TEST(BilinearModelTest, BadDatabasesAndOptionsAreRejected) {
   BilinearOptions bad;
   bad.components_per_part = 0;
   EXPECT_THROW(BilinearModel::learn(w.db, bad, w.train), Error);
+  BilinearOptions negative_rigidity;
+  negative_rigidity.rebuild_rigidity = -1;
+  EXPECT_THROW(BilinearModel::learn(w.db, negative_rigidity, w.train), Error);
 }
 
 TEST(BilinearModelTest, SynthesizeAllocatesNothingAfterTheFirstCall) {

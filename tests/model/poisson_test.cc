@@ -183,6 +183,70 @@ TEST(Poisson, InconsistentMapsGiveTheLeastSquaresMinimiser) {
   EXPECT_LT(maxDistance(x, x2), 1e-15);
 }
 
+// Triangle weights: a mesh's own maps are still rebuilt exactly; for inconsistent maps
+// the minimiser is that of the weighted energy, and the heavily weighted triangles keep
+// their gradients closer than with area weights alone.
+TEST(Poisson, TriangleWeightsWeighTheLeastSquares) {
+  std::mt19937 rng(4);
+  std::normal_distribution<double> n(0, 0.2);
+  const Mesh g = bumpedGrid(6, 6, 0.2);
+  const TriangleTemplate t(g.vertices, g.triangles);
+  const int F = t.triangleCount();
+  PoissonOptions weighted;
+  for (int k = 0; k < F; ++k) weighted.triangle_weights.push_back(k < F / 2 ? 100.0 : 1.0);
+  const PoissonRebuild plain(t), heavy(t, weighted);
+  Maps A;
+  const Vertices target = jiggle(g.vertices, 0.02, rng);
+  triangleMaps(t, target, A);
+  Vertices x;
+  heavy.solve(A, x);
+  EXPECT_LT(maxDistance(x, centred(target)), 1e-12);
+  for (int k = F / 2; k < F; ++k) {
+    for (int i = 0; i < 9; ++i) A[k](i) += n(rng);  // only the light half disagrees
+  }
+  Vertices xp, xw;
+  plain.solve(A, xp);
+  heavy.solve(A, xw);
+  // The weighted minimiser: stationary for the weighted energy.
+  const double e0 = heavy.energy(A, xw);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Vertices d = jiggle(Vertices::Zero(xw.rows(), 3), 1.0, rng);
+    const double h = 1e-3;
+    EXPECT_GT(heavy.energy(A, xw + h * d), e0);
+    EXPECT_GT(heavy.energy(A, xw - h * d), e0);
+  }
+  // The heavy half's gradients (its maps are exact) are kept better.
+  const auto heavyHalfError = [&](const Vertices& x) {
+    Maps got;
+    triangleMaps(t, x, got);
+    Maps truth;
+    triangleMaps(t, target, truth);
+    double e = 0;
+    for (int k = 0; k < F / 2; ++k) e += (got[k].leftCols<2>() - truth[k].leftCols<2>()).norm();
+    return e;
+  };
+  EXPECT_LT(heavyHalfError(xw), 0.2 * heavyHalfError(xp));
+  // Bad weights.
+  PoissonOptions short_weights;
+  short_weights.triangle_weights.assign(F - 1, 1.0);
+  try {
+    PoissonRebuild p(t, short_weights);
+    FAIL() << "no throw";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(std::to_string(F - 1) + " triangle weights"),
+              std::string::npos)
+        << e.what();
+  }
+  PoissonOptions zero = weighted;
+  zero.triangle_weights[7] = 0;
+  try {
+    PoissonRebuild p(t, zero);
+    FAIL() << "no throw";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("triangle 7"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Poisson, SolversAgree) {
   std::mt19937 rng(4);
   std::normal_distribution<double> n(0, 0.1);

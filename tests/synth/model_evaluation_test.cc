@@ -2,18 +2,23 @@
 // figures are consistent (the model beats the vertex-offset baseline, reconstruction is
 // better than transfer, counts match what was asked), bad inputs give clear errors, and
 // the set-up's default model meets the issue's accuracy targets on its held-out subjects
-// (all but seen-pose transfer, which is guarded at what it reaches).
+// (seen-pose transfer on fewer poses than the evaluation's, guarded at what it reaches).
 #include "synth/model_evaluation.h"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 
+#include "model/body.h"
 #include "model/error.h"
 #include "model/paths.h"
+#include "model/poisson.h"
+#include "model/triangle_frames.h"
 #include "synth/database_builder.h"
+#include "synth/shape_json.h"
 #include "tests/test_data.h"
 
 namespace embody {
@@ -80,6 +85,77 @@ TEST(ModelEvaluation, FiguresAreConsistent) {
               e.reconstruction_novel.mean_mm, e.transfer_novel.mean_mm);
 }
 
+// The rigid rebuild (BilinearOptions::rebuild_rigidity) where it acts, free of the pose
+// PCA: subject A's exact per-triangle deformation (deformation transfer's, the normal
+// as fourth vertex) applied to subject B's rest triangles and rebuilt, against B's mesh
+// in exactly A's bone rotations. A model learned on 10 subjects gives the weights: they
+// must lie in (0, 1] and bring the rebuild closer than area weights alone.
+TEST(ModelEvaluation, RigidRebuildLowersTheTransferFloor) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  EMBODY_SKIP_UNDER_SANITIZER();
+  const MakehumanData& data = testing::makehuman();
+  DatabaseOptions o;
+  o.subjects = 12;
+  o.poses = 38;
+  o.seed = 5;
+  const fs::path file = testing::scratchDir() / "db12.embodydb";
+  buildDatabase(data, o, file);
+  const Database db = readDatabase(file);
+  const DatabaseHeader& h = db.header;
+  const BilinearModel model = BilinearModel::learn(db, BilinearOptions{}, {0, 1, 2, 3, 4, 5, 6, 7, 8, 9});
+  const std::vector<double>& weights = model.rebuildWeights();
+  ASSERT_EQ(static_cast<int>(weights.size()), model.triangleCount());
+  EXPECT_GT(*std::min_element(weights.begin(), weights.end()), 0.0);
+  EXPECT_LE(*std::max_element(weights.begin(), weights.end()), 1.0);
+
+  const TriangleTemplate tmpl(model.templateVertices(), model.triangles());
+  PoissonOptions weighted;
+  weighted.triangle_weights = weights;
+  const PoissonRebuild area_rebuild(tmpl), rigid_rebuild(tmpl, weighted);
+  const Triangles& T = h.triangles;
+  const auto edges = [&](const Vertices& X, int k) {  // [e1, e2, n / sqrt|n|]
+    const Eigen::Vector3d e1 = (X.row(T(k, 1)) - X.row(T(k, 0))).transpose(),
+                          e2 = (X.row(T(k, 2)) - X.row(T(k, 0))).transpose(), n = e1.cross(e2);
+    Eigen::Matrix3d E;
+    E << e1, e2, n / std::sqrt(n.norm());
+    return E;
+  };
+  const auto error_mm = [](const Vertices& a, const Vertices& b) {
+    const Vertices d = (a.rowwise() - a.colwise().mean()) - (b.rowwise() - b.colwise().mean());
+    return 1000 * d.rowwise().norm().mean();
+  };
+  const SkinWeights skin = selectSkin(data.mesh.skin, h.full_vertex);
+  double area_sum = 0, rigid_sum = 0;
+  int count = 0;
+  std::vector<Eigen::Matrix3d> maps_b, maps(model.triangleCount());
+  for (const auto& [a, b] : {std::pair{10, 11}, std::pair{11, 10}}) {
+    const ShapedBody body = shapeBody(
+        data, shapeFromJson(nlohmann::json::parse(h.subjects[b].parameters_json), "subject"));
+    Vertices rest_b(h.vertex_count, 3);
+    for (int v = 0; v < h.vertex_count; ++v) rest_b.row(v) = body.rest_vertices.row(h.full_vertex[v]);
+    triangleMaps(tmpl, rest_b, maps_b);
+    const Vertices& rest_a = db.meshes[a][0];  // the rest pose comes first
+    for (int p = 1; p < static_cast<int>(h.pose_names.size()); p += 3) {
+      const Vertices& posed_a = db.meshes[a][p];
+      BodyPose pose = BodyPose::rest(data.skeleton);
+      pose.bone_rotations = db.poses[a][p];
+      Vertices truth, rebuilt;
+      skinPoints(rest_b, skin, skinningTransforms(data.skeleton, body.joint_rest, pose), truth);
+      for (int k = 0; k < model.triangleCount(); ++k) {
+        maps[k] = edges(posed_a, k) * edges(rest_a, k).inverse() * maps_b[k];
+      }
+      area_rebuild.solve(maps, rebuilt);
+      area_sum += error_mm(rebuilt, truth);
+      rigid_rebuild.solve(maps, rebuilt);
+      rigid_sum += error_mm(rebuilt, truth);
+      ++count;
+    }
+  }
+  std::printf("exact deformation transfer, %d meshes: area weights %.2f mm, rigid rebuild %.2f mm\n",
+              count, area_sum / count, rigid_sum / count);
+  EXPECT_LT(rigid_sum, 0.97 * area_sum);
+}
+
 TEST(ModelEvaluation, BadInputsAreRejected) {
   EMBODY_REQUIRE_MAKEHUMAN();
   const Small& s = small();
@@ -131,16 +207,14 @@ TEST(ModelEvaluation, DefaultModelMeetsTheTargets) {
               e.transfer_novel.mean_mm, e.offset_transfer_novel.mean_mm);
   EXPECT_EQ(e.held_out.size(), 10u);
   EXPECT_LT(e.reconstruction_seen.mean_mm, 5.0);
-  // The issue asks for transfer below 8 mm on seen poses; the default reaches 9.4-9.6 mm,
-  // near the floor of A's exact residuals on B for linear-blend-skinned bodies
-  // (model/bilinear_model.h, which also records what was tried and what came closer at
-  // too high a synthesis cost). Until a better default lands, this guards what it
-  // reaches against regressions.
+  // The issue asks for transfer below 8 mm on seen poses: `embody eval model` (16 seen
+  // poses per subject) measures 7.9 mm, the 6 evenly spaced poses here 8.4 mm. This
+  // guards it against regressions.
   // Without ../shared/data the database has MakeHuman's 37 poses only, no CMU motion, and
-  // its extreme poses dominate: 12.1 mm there.
+  // its extreme poses dominate.
   const bool with_motion = std::any_of(db.header.pose_names.begin(), db.header.pose_names.end(),
                                        [](const std::string& name) { return name.find('@') != std::string::npos; });
-  EXPECT_LT(e.transfer_seen.mean_mm, with_motion ? 10.5 : 13.0);
+  EXPECT_LT(e.transfer_seen.mean_mm, with_motion ? 9.0 : 13.0);
   EXPECT_LT(e.transfer_seen.mean_mm, 0.5 * e.offset_transfer_seen.mean_mm);
   EXPECT_LT(e.reconstruction_novel.mean_mm, 15.0);
   EXPECT_LT(e.transfer_novel.mean_mm, 15.0);
