@@ -256,10 +256,17 @@ Mat3 expSym3(const double* l) {
 // as |L| needs for a truncation error below 1e-9 |C| (no squaring, and 3x2 instead of
 // 3x3 products); above, expSym3.
 Eigen::Matrix<double, 3, 2> expSym3Times(const double* l, const Eigen::Matrix<double, 3, 2>& C) {
-  const double n2 = l[0] * l[0] + l[2] * l[2] + l[5] * l[5] + 2 * (l[1] * l[1] + l[3] * l[3] + l[4] * l[4]);
+  const double diagonal = l[0] * l[0] + l[2] * l[2] + l[5] * l[5];
+  const double n2 = diagonal + 2 * (l[1] * l[1] + l[3] * l[3] + l[4] * l[4]);
   if (n2 >= 1) return expSym3(l) * C;
   // Smallest m with n^(m+1) / (m+1)! < 1e-9, tabulated by |L|^2.
-  const int order = n2 < 1e-6 ? 2 : n2 < 1e-4 ? 3 : n2 < 2.5e-3 ? 5 : n2 < 0.0156 ? 6 : n2 < 0.0625 ? 7 : n2 < 0.25 ? 9 : 12;
+  const int order = n2 < 1e-6     ? 2
+                    : n2 < 1e-4   ? 3
+                    : n2 < 2.5e-3 ? 5
+                    : n2 < 0.0156 ? 6
+                    : n2 < 0.0625 ? 7
+                    : n2 < 0.25   ? 9
+                                  : 12;
   const double a = l[0], b = l[1], c = l[2], d = l[3], e = l[4], f = l[5];
   Eigen::Matrix<double, 3, 2> W = C;
   for (int j = order; j >= 1; --j) {
@@ -447,8 +454,8 @@ struct BilinearModel::Impl {
   std::vector<int> triangle_part;
   std::vector<Part> parts;
   int pose_components = 0;
-  MeasurementRegressor measurements;  // empty: none
-  std::vector<double> rebuild_weight;  // #F multipliers of the Poisson area weights; empty: 1
+  MeasurementRegressor measurements;   // empty: none
+  std::vector<double> rebuild_weight;  // #F: multipliers of the Poisson areas (empty: 1)
 
   // Derived from the above (at learn and load).
   std::unique_ptr<TriangleTemplate> tmpl;

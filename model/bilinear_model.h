@@ -66,19 +66,20 @@
 // by 90 degrees); projection estimates G the same way and synthesis takes it back.
 //
 // PCA (model/pca.h). Parameters are weighted before PCA, so that its least squares are
-// approximately squared vertex error: each triangle by sqrt(area_k / mean area), rotation
-// logs by 2 (a rotation vector's units: radians), symmetric off-diagonal entries by
-// sqrt(2) (Frobenius); the pose's also by the square root of the triangle's rebuild
-// weight (below), as the rebuild weighs its error. Shape: the subjects' parameters centred on their mean. Pose: all
-// present (subject, pose) pairs' residuals, centred on the mean REFERENCE-pose residual
-// (exactly identity for kReferencePose), so y = 0 is the rest pose for every variant
-// and the pose space contains it exactly. kGlobalPca: one PCA of all triangles
-// (pose_components); kPartPca: triangles clustered into parts by their body-frame pose
-// rotations across (up to 256 evenly spaced) training samples (model/parts.h), then one
-// PCA of components_per_part per part, parts independent; y is the parts' coefficients
-// concatenated in part order. The clustering also sees each triangle's template
-// position (part_position_weight), which keeps parts compact: with motion alone, k-means
-// spent clusters on fingers that merged away and left whole legs as one part.
+// approximately squared vertex error: each triangle by sqrt(area_k / mean area),
+// rotation logs by 2 (a rotation vector's units: radians), symmetric off-diagonal
+// entries by sqrt(2) (Frobenius); the pose's also by the square root of the triangle's
+// rebuild weight (above), as the rebuild weighs its error. Shape: the subjects'
+// parameters centred on their mean. Pose: all present (subject, pose) pairs' residuals,
+// centred on the mean REFERENCE-pose residual (exactly identity for kReferencePose), so
+// y = 0 is the rest pose for every variant and the pose space contains it exactly.
+// kGlobalPca: one PCA of all triangles (pose_components); kPartPca: triangles clustered
+// into parts by their body-frame pose rotations across (up to 256 evenly spaced)
+// training samples (model/parts.h), then one PCA of components_per_part per part, parts
+// independent; y is the parts' coefficients concatenated in part order. The clustering
+// also sees each triangle's template position (part_position_weight), which keeps parts
+// compact: with motion alone, k-means spent clusters on fingers that merged away and
+// left whole legs as one part.
 //
 // Projection (Eqs. 9-10). Given x, the pose residual of each triangle is exact (above)
 // and y its weighted least-squares fit on the pose basis. Given y, the shape of each
@@ -102,13 +103,13 @@
 // the body at the joints, so even the EXACT residuals of subject A (a lossless model of
 // A and B alone) applied to subject B leave 9.7 mm mean vertex error (kDeformationOnly;
 // kNone 8.9 mm, kFull 14.3 mm; 12-13 mm for the most different pairs), against 30 mm
-// for the vertex-offset baseline. The kDeformationOnly part-wise model came within
-// 0.3 mm of that floor. Re-aligning the rebuilt core to the body frame did not help, nor did a
-// pose basis that depends on the shape, W_p(x) = B_p0 + sum_s x_s B_ps, with B_ps learned
-// from the subject x pose grid (the subjects of one pose name sharing its code). On 10
-// held-out subjects of the 60-subject database (6 seen poses each; default transfer
-// 9.6 mm): codes shared per pose, alternating least squares (B_p0 refitted), 5 shape
-// coefficients: transfer 41 / 26 / 16 mm at ridge 0.01 / 0.1 / 1, reconstruction
+// for the vertex-offset baseline. The kDeformationOnly part-wise model came within 0.3
+// mm of that floor. Re-aligning the rebuilt core to the body frame did not help, nor
+// did a pose basis that depends on the shape, W_p(x) = B_p0 + sum_s x_s B_ps, with B_ps
+// learned from the subject x pose grid (the subjects of one pose name sharing its
+// code). On 10 held-out subjects of the 60-subject database (6 seen poses each; default
+// transfer 9.6 mm): codes shared per pose, alternating least squares (B_p0 refitted), 5
+// shape coefficients: transfer 41 / 26 / 16 mm at ridge 0.01 / 0.1 / 1, reconstruction
 // 5.0 mm (the shared codes' subspace misses the per-subject variation); per-mesh codes
 // tied to their pose's (weight 0.3 / 3): 17 / 20 mm; B_p0 kept as the PCA's and each
 // mesh's deviation from its pose's mean code regressed on x kron y: 16-20 mm (1 shape
@@ -141,8 +142,9 @@
 // rigid rebuild above, with the pose PCA weighted alike. Its floor first: A's exact
 // deformation-transfer maps (Sumner and Popovic's, the normal as fourth vertex) on B's
 // rest triangles, 16 seen poses each, rebuild to 7.86 mm with area weights and 7.29 mm
-// with the rigid weights (c = 1 or 2; 7.49 to 7.61 mm with the weight's exponent 1,
-// 7.37 to 8.70 mm with exponent 4). In the models (transfer, seen / novel):
+// with the rigid weights (c = 1 or 2; 7.49 to 7.61 mm with (s_k / c median s) to the
+// power 1 instead of 2, 7.37 to 8.70 mm with the 4th power). In the models (transfer,
+// seen / novel, area weights -> rigid rebuild):
 //  - kDeformationOnly, 20 shape components, 60 parts x 16: 9.4 / 10.9 -> 8.5 / 9.3 mm;
 //  - kNone, 40 shape components, 60 x 16: 8.7 / 9.6 -> 7.9 / 8.5 mm, and with the pose
 //    PCA and fit weighted by the rebuild weights (the default) 7.7 / 8.5 mm,
@@ -161,9 +163,11 @@
 // Synthesis (the tracker's case, a known body in a new pose): the pose bases are also
 // kept in float and multiplied per part into the maps of that part's triangles while
 // they are in cache; rotations and stretches are exponentiated by series without libm
-// (closed forms below); the Poisson solve is 0.17 ms of it. 0.60 ms on one core at
-// tracking resolution (bench/model_bench.cc, BM_Synthesize/0; 0.72 ms before), results
-// within float precision of the double products.
+// (closed forms below; kNone's stretch by Horner's rule on the shape's two columns,
+// without squaring below |L| = 1); the Poisson solve is 0.17 ms of it. On one core at
+// tracking resolution (bench/model_bench.cc, BM_Synthesize): 0.76 ms for the default
+// (kNone; 1.10 ms with a full 3x3 exponential per triangle), 0.61 ms with
+// kDeformationOnly; results within float precision of the double products.
 //
 // Thread-safety: synthesize and project keep their scratch buffers inside the model
 // (mutable), so a model is NOT safe to use from several threads at once; load one model

@@ -349,7 +349,8 @@ TEST(BilinearModelTest, BadModelFilesGiveClearErrors) {
   expectLoadError(write("magic.embodymd", magic), "magic");
   std::string version = bytes;
   version[8] = static_cast<char>(kModelVersion + 1);  // uint32 version, little-endian
-  expectLoadError(write("version.embodymd", version), "version " + std::to_string(kModelVersion + 1));
+  expectLoadError(write("version.embodymd", version),
+                  "version " + std::to_string(kModelVersion + 1));
   expectLoadError(write("truncated.embodymd", bytes.substr(0, bytes.size() / 2)), "truncated");
   expectLoadError(write("tiny.embodymd", bytes.substr(0, 10)), "truncated");
   std::string corrupt = bytes;

@@ -1,16 +1,17 @@
 // The evaluation of bilinear models (synth/model_evaluation.h): on a small database its
 // figures are consistent (the model beats the vertex-offset baseline, reconstruction is
-// better than transfer, counts match what was asked), bad inputs give clear errors, and
-// the set-up's default model meets the accuracy targets on its held-out subjects
-// (seen-pose transfer on fewer poses than the evaluation's, guarded at what it reaches).
+// better than transfer, counts match what was asked), bad inputs give clear errors, the
+// rigid rebuild lowers the error of exact deformation transfer, and the set-up's default
+// model meets the accuracy targets on its held-out subjects (seen-pose transfer
+// on fewer poses than the evaluation's, guarded at what it reaches).
 #include "synth/model_evaluation.h"
 
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 
 #include "model/body.h"
 #include "model/error.h"
@@ -102,7 +103,8 @@ TEST(ModelEvaluation, RigidRebuildLowersTheTransferFloor) {
   buildDatabase(data, o, file);
   const Database db = readDatabase(file);
   const DatabaseHeader& h = db.header;
-  const BilinearModel model = BilinearModel::learn(db, BilinearOptions{}, {0, 1, 2, 3, 4, 5, 6, 7, 8, 9});
+  const BilinearModel model =
+      BilinearModel::learn(db, BilinearOptions{}, {0, 1, 2, 3, 4, 5, 6, 7, 8, 9});
   const std::vector<double>& weights = model.rebuildWeights();
   ASSERT_EQ(static_cast<int>(weights.size()), model.triangleCount());
   EXPECT_GT(*std::min_element(weights.begin(), weights.end()), 0.0);
@@ -132,7 +134,8 @@ TEST(ModelEvaluation, RigidRebuildLowersTheTransferFloor) {
     const ShapedBody body = shapeBody(
         data, shapeFromJson(nlohmann::json::parse(h.subjects[b].parameters_json), "subject"));
     Vertices rest_b(h.vertex_count, 3);
-    for (int v = 0; v < h.vertex_count; ++v) rest_b.row(v) = body.rest_vertices.row(h.full_vertex[v]);
+    for (int v = 0; v < h.vertex_count; ++v)
+      rest_b.row(v) = body.rest_vertices.row(h.full_vertex[v]);
     triangleMaps(tmpl, rest_b, maps_b);
     const Vertices& rest_a = db.meshes[a][0];  // the rest pose comes first
     for (int p = 1; p < static_cast<int>(h.pose_names.size()); p += 3) {
@@ -151,8 +154,9 @@ TEST(ModelEvaluation, RigidRebuildLowersTheTransferFloor) {
       ++count;
     }
   }
-  std::printf("exact deformation transfer, %d meshes: area weights %.2f mm, rigid rebuild %.2f mm\n",
-              count, area_sum / count, rigid_sum / count);
+  std::printf(
+      "exact deformation transfer, %d meshes: area weights %.2f mm, rigid rebuild %.2f mm\n", count,
+      area_sum / count, rigid_sum / count);
   EXPECT_LT(rigid_sum, 0.97 * area_sum);
 }
 
@@ -211,10 +215,10 @@ TEST(ModelEvaluation, DefaultModelMeetsTheTargets) {
   // poses per subject) measures 7.9 mm, the 6 evenly spaced poses here 8.4 mm. This
   // guards it against regressions.
   // Without ../shared/data the database has MakeHuman's 37 poses only, no CMU motion, and
-  // its extreme poses dominate.
+  // its extreme poses dominate: 9.4 mm here.
   const bool with_motion = std::any_of(db.header.pose_names.begin(), db.header.pose_names.end(),
                                        [](const std::string& name) { return name.find('@') != std::string::npos; });
-  EXPECT_LT(e.transfer_seen.mean_mm, with_motion ? 9.0 : 13.0);
+  EXPECT_LT(e.transfer_seen.mean_mm, with_motion ? 9.0 : 10.5);
   EXPECT_LT(e.transfer_seen.mean_mm, 0.5 * e.offset_transfer_seen.mean_mm);
   EXPECT_LT(e.reconstruction_novel.mean_mm, 15.0);
   EXPECT_LT(e.transfer_novel.mean_mm, 15.0);
