@@ -44,15 +44,6 @@ nlohmann::json statsJson(const ErrorStats& s) {
   return {{"mean_mm", s.mean_mm}, {"p95_mm", s.p95_mm}, {"meshes", s.meshes}};
 }
 
-BilinearOptions seedFormulation(const BilinearOptions& like) {
-  BilinearOptions o = like;
-  o.shape_definition = ShapeDefinition::kSeedMean;
-  o.pose_frame = PoseFrame::kFull;
-  o.pose_space = PoseSpace::kGlobalPca;
-  o.rebuild_rigidity = 0;  // the seed's rebuild weighs triangles by area alone
-  return o;
-}
-
 std::string variantName(const BilinearOptions& o) {
   return std::string(shapeDefinitionName(o.shape_definition)) + " / " + poseFrameName(o.pose_frame) + " / " +
          poseSpaceName(o.pose_space);

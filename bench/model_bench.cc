@@ -25,7 +25,6 @@ using embody::BilinearModel;
 using embody::BilinearOptions;
 using embody::PoseFrame;
 using embody::PoseSpace;
-using embody::ShapeDefinition;
 
 struct Data {
   embody::Database db;
@@ -59,10 +58,7 @@ const Data* data() {
 BilinearOptions variant(int64_t v) {
   BilinearOptions o;
   if (v == 1) {
-    o.shape_definition = ShapeDefinition::kSeedMean;
-    o.pose_frame = PoseFrame::kFull;
-    o.pose_space = PoseSpace::kGlobalPca;
-    o.rebuild_rigidity = 0;
+    o = embody::seedFormulation();
   } else if (v == 2) {
     o.pose_space = PoseSpace::kGlobalPca;
   } else if (v == 3) {

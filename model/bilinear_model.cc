@@ -395,6 +395,14 @@ const char* poseSpaceName(PoseSpace s) {
   return s == PoseSpace::kGlobalPca ? "global-pca" : "part-pca";
 }
 
+BilinearOptions seedFormulation(BilinearOptions like) {
+  like.shape_definition = ShapeDefinition::kSeedMean;
+  like.pose_frame = PoseFrame::kFull;
+  like.pose_space = PoseSpace::kGlobalPca;
+  like.rebuild_rigidity = 0;
+  return like;
+}
+
 void BilinearOptions::Check() const {
   if (shape_components < 1) throw Error("bilinear model: shape_components must be positive");
   if (pose_components < 1) throw Error("bilinear model: pose_components must be positive");

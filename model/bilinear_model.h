@@ -277,6 +277,9 @@ struct BilinearOptions {
   uint64_t seed = 1;   // clustering initialisation, randomised PCA
   void Check() const;  // throws embody::Error on a value out of range
 };
+// The seed's formulation with `like`'s component counts: mean shape, full conjugation,
+// global PCA, the rebuild weighted by area alone.
+BilinearOptions seedFormulation(BilinearOptions like = {});
 
 struct ShapeCoefficients {
   Eigen::VectorXd x;  // #shape components
