@@ -55,8 +55,11 @@ endif()
 
 include(cmake/embody.cmake)
 
-# Layers, bottom to top: model <- tracker; capture; display reads tracker results.
-# synth is the synthetic world (database, renderer, recordings) used by tools and tests.
+# Layers, bottom to top: core; body (MakeHuman assets) and model (the bilinear model) on
+# core; capture and display on core; tracker on model. synth is the synthetic world
+# (database, renderer, recordings) used by tools and tests; apps wires them.
+add_subdirectory(core)
+add_subdirectory(body)
 add_subdirectory(model)
 add_subdirectory(capture)
 add_subdirectory(tracker)

@@ -8,7 +8,7 @@
 #include "apps/progress.h"
 #include "apps/shared_data.h"
 #include "model/database.h"
-#include "model/paths.h"
+#include "body/paths.h"
 #include "synth/database_builder.h"
 
 namespace embody::apps {

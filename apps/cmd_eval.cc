@@ -14,9 +14,10 @@
 #include "apps/shared_data.h"
 #include "model/bilinear_model.h"
 #include "model/database.h"
-#include "model/error.h"
-#include "model/makehuman.h"
-#include "model/paths.h"
+#include "core/error.h"
+#include "body/makehuman.h"
+#include "body/paths.h"
+#include "synth/default_models.h"
 #include "synth/model_evaluation.h"
 
 namespace embody::apps {

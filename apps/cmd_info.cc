@@ -4,8 +4,8 @@
 #include <cstdio>
 
 #include "apps/commands.h"
-#include "model/body.h"
-#include "model/paths.h"
+#include "body/body.h"
+#include "body/paths.h"
 
 namespace embody::apps {
 

@@ -5,8 +5,8 @@
 #include "apps/commands.h"
 #include "apps/progress.h"
 #include "apps/shared_data.h"
-#include "model/error.h"
-#include "model/paths.h"
+#include "core/error.h"
+#include "body/paths.h"
 #include "synth/population.h"
 #include "synth/sequence.h"
 

@@ -9,8 +9,8 @@
 #include "apps/progress.h"
 #include "model/bilinear_model.h"
 #include "model/database.h"
-#include "model/error.h"
-#include "model/paths.h"
+#include "core/error.h"
+#include "synth/default_models.h"
 
 namespace embody::apps {
 

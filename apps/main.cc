@@ -6,7 +6,7 @@
 #include <exception>
 
 #include "apps/commands.h"
-#include "model/error.h"
+#include "core/error.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"embody: 3D pose and body shape of a person from a camera stream"};

@@ -3,5 +3,5 @@ foreach(source ${sources})
   get_filename_component(name ${source} NAME_WE)
   add_executable(embody_${name} ${source})
   target_link_libraries(embody_${name} PRIVATE embody_model embody_synth embody_tracker
-    benchmark::benchmark)
+    embody_test_support benchmark::benchmark)
 endforeach()

@@ -10,10 +10,10 @@
 #include <random>
 #include <vector>
 
-#include "model/body.h"
-#include "model/makehuman.h"
-#include "model/measure.h"
-#include "model/paths.h"
+#include "body/body.h"
+#include "body/makehuman.h"
+#include "body/measure.h"
+#include "body/paths.h"
 
 namespace {
 

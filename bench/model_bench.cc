@@ -15,8 +15,8 @@
 
 #include "model/bilinear_model.h"
 #include "model/database.h"
-#include "model/makehuman.h"
-#include "model/paths.h"
+#include "body/makehuman.h"
+#include "body/paths.h"
 #include "synth/database_builder.h"
 
 namespace {

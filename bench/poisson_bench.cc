@@ -10,12 +10,13 @@
 #include <filesystem>
 #include <memory>
 
-#include "model/body.h"
-#include "model/makehuman.h"
-#include "model/paths.h"
+#include "body/body.h"
+#include "body/makehuman.h"
+#include "body/paths.h"
 #include "model/poisson.h"
 #include "model/topology.h"
 #include "model/triangle_frames.h"
+#include "synth/makehuman_tracking.h"
 
 namespace {
 

@@ -5,7 +5,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "model/primitives.h"
+#include "tests/support/primitives.h"
 #include "synth/render.h"
 
 namespace embody {

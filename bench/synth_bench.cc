@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <memory>
 
-#include "model/clothes.h"
-#include "model/paths.h"
+#include "body/clothes.h"
+#include "body/paths.h"
 #include "model/topology.h"
 #include "synth/database_builder.h"
 #include "synth/render.h"

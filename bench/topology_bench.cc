@@ -14,10 +14,11 @@
 #include <memory>
 #include <numeric>
 
-#include "model/makehuman.h"
+#include "body/makehuman.h"
 #include "model/mesh_quality.h"
-#include "model/paths.h"
+#include "body/paths.h"
 #include "model/topology.h"
+#include "synth/makehuman_tracking.h"
 
 namespace {
 

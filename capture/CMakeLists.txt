@@ -4,7 +4,7 @@
 file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 embody_add_library(embody_capture
   SOURCES ${sources}
-  PUBLIC_DEPS embody_model opencv_core nlohmann_json::nlohmann_json
+  PUBLIC_DEPS embody_core opencv_core nlohmann_json::nlohmann_json
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_videoio)
 # libcamera is optional: without it openLibcamera() returns kUnsupported.
 if(LIBCAMERA_FOUND)

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "capture/frame_source.h"
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody::capture_internal {
 

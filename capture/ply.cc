@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

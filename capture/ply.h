@@ -5,7 +5,7 @@
 
 #include <filesystem>
 
-#include "model/mesh.h"
+#include "core/mesh.h"
 
 namespace embody {
 

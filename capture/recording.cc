@@ -5,7 +5,7 @@
 #include <system_error>
 
 #include "capture/internal.h"
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

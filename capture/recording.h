@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "capture/frame_source.h"
-#include "model/camera.h"
+#include "core/camera.h"
 
 namespace embody {
 

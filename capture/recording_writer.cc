@@ -8,7 +8,7 @@
 
 #include "capture/internal.h"
 #include "capture/ply.h"
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "capture/recording.h"
-#include "model/mesh.h"
+#include "core/mesh.h"
 
 namespace embody {
 

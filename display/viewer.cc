@@ -12,7 +12,7 @@
 #include <string>
 #include <utility>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

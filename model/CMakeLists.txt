@@ -1,7 +1,7 @@
 file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 embody_add_library(embody_model
   SOURCES ${sources}
-  PUBLIC_DEPS Eigen3::Eigen
+  PUBLIC_DEPS embody_core
   PRIVATE_DEPS nlohmann_json::nlohmann_json meshoptimizer::meshoptimizer)
 # The Poisson rebuild's sparse Cholesky (model/poisson.cc); no CHOLMOD type is public.
 if(TARGET SuiteSparse::CHOLMOD)

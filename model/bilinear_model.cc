@@ -11,7 +11,7 @@
 #include <sstream>
 
 #include "model/biometrics.h"
-#include "model/error.h"
+#include "core/error.h"
 #include "model/parts.h"
 #include "model/pca.h"
 #include "model/poisson.h"

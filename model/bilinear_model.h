@@ -225,8 +225,8 @@
 #include <vector>
 
 #include "model/database.h"
-#include "model/measure.h"
-#include "model/mesh.h"
+#include "core/body_measurements.h"
+#include "core/mesh.h"
 #include "model/triangle_frames.h"
 
 namespace embody {

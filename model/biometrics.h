@@ -1,11 +1,11 @@
 // Body measurements ("biometrics") from the shape the tracker estimates, two ways:
 //  - measured directly on a rest-pose mesh of the tracking topology (model/topology.h),
-//    which is what the bilinear model synthesises: measureBody (model/measure.h) needs
+//    which is what the bilinear model synthesises: measureBody (body/measure.h) needs
 //    the full 13380-vertex body and its skeleton, the tracking mesh has neither;
 //  - predicted from the shape coefficients by an affine regressor, the seed paper's
 //    route (Hasler et al., CVPR 2010: "a linear regressor gives height, weight and other
 //    measures from shape"), which costs a k-vector product instead of a mesh.
-// Units: metres, m^3 and kilograms everywhere. Axes as in model/mesh.h: y up, the person
+// Units: metres, m^3 and kilograms everywhere. Axes as in core/mesh.h: y up, the person
 // faces +z, the person's left is +x.
 #pragma once
 
@@ -14,12 +14,10 @@
 #include <string>
 #include <vector>
 
-#include "model/measure.h"
-#include "model/mesh.h"
+#include "core/body_measurements.h"
+#include "core/mesh.h"
 
 namespace embody {
-
-class MakehumanData;
 
 // Tracking-vertex ids that stand in for the landmarks measureBody reads from the full
 // body and its skeleton. Girths are placed by the same landmarks as measureBody's, and
@@ -49,14 +47,7 @@ struct TrackingLandmarks {
   bool operator==(const TrackingLandmarks&) const = default;
 };
 
-// The landmarks of a tracking topology (full_vertex[v] = the full-body vertex of tracking
-// vertex v, TrackingTopology::full_vertex): each full-body landmark located on the
-// unshaped base mesh (data.mesh.vertices), then the tracking vertex nearest to it there.
-// The decimation need not keep a landmark (it drops the nipples: their stand-ins are 3
-// and 5 mm away; it keeps the navel), and the stand-in moves with its surroundings under
-// every shape, as the landmark does.
-// Throws embody::Error on an empty full_vertex or an id outside the body.
-TrackingLandmarks trackingLandmarks(const MakehumanData& data, const std::vector<int>& full_vertex);
+
 
 // measureBody's measurements, on a rest-pose (A-pose) mesh of the tracking topology,
 // without a skeleton. `vertices`: #V x 3 (e.g. TrackingTopology::select of a shaped

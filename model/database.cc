@@ -5,7 +5,7 @@
 #include <cstring>
 #include <fstream>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

@@ -28,7 +28,7 @@
 #include <string>
 #include <vector>
 
-#include "model/mesh.h"
+#include "core/mesh.h"
 
 namespace embody {
 

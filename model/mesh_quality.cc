@@ -1,6 +1,6 @@
 #include "model/mesh_quality.h"
 
-#include "model/measure.h"
+#include "core/mesh_geometry.h"
 
 #include <algorithm>
 #include <array>
@@ -9,7 +9,7 @@
 #include <limits>
 #include <numeric>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {
@@ -178,7 +178,7 @@ MeshQuality measureMeshQuality(const Vertices& vertices, const Triangles& triang
 
 double enclosedVolume(const Vertices& vertices, const Triangles& triangles) {
   checkIndices(vertices, triangles, "enclosedVolume");
-  // One implementation of hole capping: model/measure.h's.
+  // One implementation of hole capping: body/measure.h's.
   const Mesh closed = closeHoles(vertices, triangles);
   return closedMeshVolume(closed.vertices, closed.triangles);
 }

@@ -11,7 +11,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "model/mesh.h"
+#include "core/mesh.h"
 
 namespace embody {
 

@@ -7,7 +7,7 @@
 #include <string>
 #include <unordered_map>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

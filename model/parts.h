@@ -32,7 +32,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "model/mesh.h"
+#include "core/mesh.h"
 
 namespace embody {
 

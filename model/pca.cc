@@ -8,7 +8,7 @@
 #include <string>
 #include <type_traits>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

@@ -8,7 +8,7 @@
 #include <numeric>
 #include <string>
 
-#include "model/error.h"
+#include "core/error.h"
 
 #ifdef EMBODY_HAVE_CHOLMOD
 #include <cholmod.h>

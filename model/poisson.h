@@ -36,7 +36,7 @@
 #include <memory>
 #include <vector>
 
-#include "model/mesh.h"
+#include "core/mesh.h"
 #include "model/triangle_frames.h"
 
 namespace embody {

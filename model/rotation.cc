@@ -5,7 +5,7 @@
 #include <cmath>
 #include <string>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 

@@ -14,9 +14,7 @@
 #include <ostream>
 #include <tuple>
 
-#include "model/body.h"
-#include "model/error.h"
-#include "model/makehuman.h"
+#include "core/error.h"
 #include "model/mesh_quality.h"
 
 namespace embody {
@@ -1026,34 +1024,6 @@ TrackingTopology buildTrackingTopology(const Vertices& body_vertices,
     for (int k = 0; k < 3; ++k) topology.triangles(t, k) = index[best[t][k]];
   }
   return topology;
-}
-
-std::vector<Vertices> trackingTopologyExamples(const MakehumanData& data) {
-  ShapeParameters tall_thin_man;
-  tall_thin_man.macro.gender = 1;
-  tall_thin_man.macro.height = 0.65;
-  tall_thin_man.macro.weight = 0.15;
-  ShapeParameters short_heavy_woman;
-  short_heavy_woman.macro.gender = 0;
-  short_heavy_woman.macro.height = 0.3;
-  short_heavy_woman.macro.weight = 0.9;
-  const int rows = data.mesh.body_vertex_count;
-  std::vector<Vertices> examples;
-  for (const ShapeParameters& shape : {tall_thin_man, short_heavy_woman}) {
-    const ShapedBody body = shapeBody(data, shape);
-    examples.push_back(body.rest_vertices.topRows(rows));
-    for (const char* pose : {"run01", "sit01", "genuflect01", "fight01"}) {
-      examples.push_back(poseBody(data, body, data.pose(pose)).topRows(rows));
-    }
-  }
-  return examples;
-}
-
-TrackingTopology buildBodyTrackingTopology(const MakehumanData& data,
-                                           const TrackingTopologyOptions& options) {
-  const Vertices body = data.mesh.vertices.topRows(data.mesh.body_vertex_count);
-  return buildTrackingTopology(body, data.mesh.body_triangles, trackingTopologyExamples(data),
-                               options);
 }
 
 void writeTopology(std::ostream& out, const TrackingTopology& topology) {

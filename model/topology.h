@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "model/mesh.h"
+#include "core/mesh.h"
 
 namespace embody {
 
@@ -86,19 +86,6 @@ TrackingTopology buildTrackingTopology(const Vertices& body_vertices,
                                        const Triangles& body_triangles,
                                        const std::vector<Vertices>& examples,
                                        const TrackingTopologyOptions& options = {});
-
-class MakehumanData;
-
-// The examples buildBodyTrackingTopology keeps the triangles well-shaped on: the body
-// rows of extreme adult shapes, a tall thin man (1.95 m) and a short heavy woman
-// (1.44 m), each at rest and in poses that stretch and crush the skin most (run01,
-// sit01, genuflect01, fight01). Throws if the data lacks one of these poses.
-std::vector<Vertices> trackingTopologyExamples(const MakehumanData& data);
-// The tracking topology of the MakeHuman body: buildTrackingTopology of the unshaped
-// rest body (vertices 0..body_vertex_count-1, body_triangles) with those examples.
-// Deterministic; a few seconds.
-TrackingTopology buildBodyTrackingTopology(const MakehumanData& data,
-                                           const TrackingTopologyOptions& options = {});
 
 // Binary form, little-endian: magic "EMBDTOPO", uint32 version (1), int32
 // full_vertex_count, int32 vertex count V, int32 triangle count F, int32[V] full_vertex,

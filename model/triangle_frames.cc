@@ -5,7 +5,7 @@
 #include <sstream>
 #include <string>
 
-#include "model/error.h"
+#include "core/error.h"
 #include "model/rotation.h"
 
 namespace embody {

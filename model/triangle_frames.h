@@ -41,7 +41,7 @@
 #include <Eigen/Core>
 #include <vector>
 
-#include "model/mesh.h"
+#include "core/mesh.h"
 
 namespace embody {
 

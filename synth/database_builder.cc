@@ -7,11 +7,12 @@
 #include <memory>
 
 #include "model/biometrics.h"
-#include "model/bvh.h"
+#include "body/bvh.h"
 #include "model/database.h"
-#include "model/error.h"
-#include "synth/random.h"
+#include "core/error.h"
+#include "core/random.h"
 #include "synth/shape_json.h"
+#include "synth/makehuman_tracking.h"
 
 namespace embody {
 namespace {

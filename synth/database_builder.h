@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "model/body.h"
+#include "body/body.h"
 #include "model/topology.h"
 #include "synth/population.h"
 

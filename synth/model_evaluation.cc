@@ -7,11 +7,12 @@
 #include <set>
 
 #include "model/biometrics.h"
-#include "model/body.h"
-#include "model/bvh.h"
-#include "model/error.h"
+#include "body/body.h"
+#include "body/bvh.h"
+#include "core/error.h"
 #include "synth/database_builder.h"
 #include "synth/shape_json.h"
+#include "synth/makehuman_tracking.h"
 
 namespace embody {
 namespace {

@@ -25,7 +25,7 @@
 
 #include "model/bilinear_model.h"
 #include "model/database.h"
-#include "model/makehuman.h"
+#include "body/makehuman.h"
 
 namespace embody {
 
@@ -48,7 +48,7 @@ struct ErrorStats {
 };
 
 // Mean absolute errors of body measurements over the held-out subjects, against what the
-// database recorded of their rest-pose full-resolution bodies (model/measure.h).
+// database recorded of their rest-pose full-resolution bodies (body/measure.h).
 struct BiometricErrors {
   double height_cm = 0, weight_kg = 0, chest_cm = 0, waist_cm = 0, hip_cm = 0;
   int subjects = 0;  // 0: not measured (no regressor in the model)

@@ -5,8 +5,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "model/error.h"
-#include "synth/random.h"
+#include "core/error.h"
+#include "core/random.h"
 
 namespace embody {
 namespace {

@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "model/body.h"
-#include "model/measure.h"
+#include "body/body.h"
+#include "body/measure.h"
 
 namespace embody {
 

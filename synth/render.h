@@ -2,7 +2,7 @@
 // its garments, ...) through a PinholeCamera over a background image, giving the colour
 // image, the person mask, the depth map and which layer is visible at each pixel.
 //
-// Conventions (model/camera.h): metres; camera x right, y down, z forward; pixel (0,0) is
+// Conventions (core/camera.h): metres; camera x right, y down, z forward; pixel (0,0) is
 // the centre of the top-left pixel, so a pixel is covered when its centre is inside a
 // projected triangle (top-left fill rule on ties: meshes sharing edges neither crack nor
 // draw a pixel twice). Triangles are clipped at z = near_plane_m, never culled by their
@@ -24,8 +24,8 @@
 #include <span>
 #include <vector>
 
-#include "model/camera.h"
-#include "model/mesh.h"
+#include "core/camera.h"
+#include "core/mesh.h"
 
 namespace embody {
 

@@ -6,11 +6,11 @@
 #include <chrono>
 #include <cmath>
 
-#include "model/bvh.h"
-#include "model/clothes.h"
-#include "model/error.h"
-#include "model/measure.h"
-#include "synth/random.h"
+#include "body/bvh.h"
+#include "body/clothes.h"
+#include "core/error.h"
+#include "body/measure.h"
+#include "core/random.h"
 #include "synth/shape_json.h"
 
 namespace embody {

@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "capture/recording_writer.h"
-#include "model/body.h"
+#include "body/body.h"
 #include "synth/render.h"
 
 namespace embody {

@@ -1,6 +1,6 @@
 #include "synth/shape_json.h"
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

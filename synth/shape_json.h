@@ -5,8 +5,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "model/body.h"
-#include "model/measure.h"
+#include "body/body.h"
+#include "body/measure.h"
 
 namespace embody {
 

@@ -1,9 +1,15 @@
+# Test support: locating test data, the shared MakeHuman load, small synthetic meshes.
+add_library(embody_test_support STATIC support/test_data.cc support/primitives.cc)
+target_link_libraries(embody_test_support PUBLIC embody_body GTest::gtest)
+target_compile_definitions(embody_test_support PRIVATE
+  EMBODY_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+
 # One ctest name per area; the tests needing MakeHuman data skip when it is absent.
 foreach(area model capture tracker display synth)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*_test.cc)
   if(sources)
-    embody_add_test(${area} SOURCES ${sources} ${CMAKE_CURRENT_SOURCE_DIR}/test_data.cc
-      DEPS embody_${area} embody_synth embody_tracker nlohmann_json::nlohmann_json)
+    embody_add_test(${area} SOURCES ${sources}
+      DEPS embody_${area} embody_test_support embody_synth embody_tracker nlohmann_json::nlohmann_json)
   endif()
 endforeach()
 

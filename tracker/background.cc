@@ -3,7 +3,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/background_segm.hpp>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

@@ -7,7 +7,7 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

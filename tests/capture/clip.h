@@ -14,7 +14,7 @@
 
 #include "capture/recording.h"
 #include "capture/recording_writer.h"
-#include "model/camera.h"
+#include "core/camera.h"
 
 namespace embody::testing {
 

@@ -8,7 +8,7 @@
 
 #include "capture/recording.h"
 #include "tests/capture/clip.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

@@ -4,9 +4,9 @@
 
 #include <cstring>
 
-#include "model/error.h"
+#include "core/error.h"
 #include "tests/capture/clip.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

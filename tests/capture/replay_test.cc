@@ -9,9 +9,9 @@
 #include "capture/ply.h"
 #include "capture/recording.h"
 #include "capture/recording_writer.h"
-#include "model/error.h"
+#include "core/error.h"
 #include "tests/capture/clip.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

@@ -6,7 +6,7 @@
 
 #include "capture/frame_source.h"
 #include "tests/capture/clip.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

@@ -7,7 +7,7 @@
 #include <optional>
 #include <string>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

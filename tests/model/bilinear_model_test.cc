@@ -18,14 +18,14 @@
 #include <string>
 #include <vector>
 
-#include "model/body.h"
+#include "body/body.h"
 #include "model/database.h"
-#include "model/error.h"
+#include "core/error.h"
 #include "model/parts.h"
 #include "model/pca.h"
 #include "synth/database_builder.h"
 #include "synth/shape_json.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 // Counting allocations: malloc (which operator new and Eigen call) is interposed in this
 // test program, counting while g_count_allocations is set. glibc only, and not under

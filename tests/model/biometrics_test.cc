@@ -11,12 +11,13 @@
 #include <string>
 #include <vector>
 
-#include "model/body.h"
-#include "model/error.h"
-#include "model/measure.h"
+#include "body/body.h"
+#include "core/error.h"
+#include "body/measure.h"
 #include "model/pca.h"
 #include "model/topology.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
+#include "synth/makehuman_tracking.h"
 
 namespace embody {
 namespace {

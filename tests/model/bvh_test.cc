@@ -1,5 +1,5 @@
 // BVH reading and retargeting onto the MakeHuman default skeleton.
-#include "model/bvh.h"
+#include "body/bvh.h"
 
 #include <gtest/gtest.h>
 
@@ -14,10 +14,10 @@
 #include <string>
 #include <vector>
 
-#include "model/body.h"
-#include "model/error.h"
-#include "model/paths.h"
-#include "tests/test_data.h"
+#include "body/body.h"
+#include "core/error.h"
+#include "body/paths.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

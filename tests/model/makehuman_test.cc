@@ -3,11 +3,11 @@
 
 #include <fstream>
 
-#include "model/body.h"
-#include "model/clothes.h"
-#include "model/error.h"
-#include "model/paths.h"
-#include "tests/test_data.h"
+#include "body/body.h"
+#include "body/clothes.h"
+#include "core/error.h"
+#include "body/paths.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

@@ -1,4 +1,4 @@
-#include "model/measure.h"
+#include "body/measure.h"
 
 #include <gtest/gtest.h>
 
@@ -8,10 +8,10 @@
 #include <string>
 #include <vector>
 
-#include "model/body.h"
-#include "model/error.h"
-#include "model/paths.h"
-#include "tests/test_data.h"
+#include "body/body.h"
+#include "core/error.h"
+#include "body/paths.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

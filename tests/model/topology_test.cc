@@ -12,13 +12,14 @@
 #include <sstream>
 #include <string>
 
-#include "model/body.h"
-#include "model/error.h"
-#include "model/makehuman.h"
+#include "body/body.h"
+#include "core/error.h"
+#include "body/makehuman.h"
 #include "model/mesh_quality.h"
-#include "model/paths.h"
-#include "model/primitives.h"
-#include "tests/test_data.h"
+#include "body/paths.h"
+#include "tests/support/primitives.h"
+#include "tests/support/test_data.h"
+#include "synth/makehuman_tracking.h"
 
 namespace embody {
 namespace {

@@ -14,14 +14,15 @@
 #include <random>
 #include <string>
 
-#include "model/body.h"
-#include "model/error.h"
-#include "model/makehuman.h"
-#include "model/paths.h"
-#include "model/primitives.h"
+#include "body/body.h"
+#include "core/error.h"
+#include "body/makehuman.h"
+#include "body/paths.h"
+#include "tests/support/primitives.h"
 #include "model/rotation.h"
 #include "model/topology.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
+#include "synth/makehuman_tracking.h"
 
 namespace embody {
 namespace {

@@ -5,10 +5,10 @@
 #include <fstream>
 
 #include "model/database.h"
-#include "model/error.h"
-#include "model/paths.h"
+#include "core/error.h"
+#include "body/paths.h"
 #include "synth/database_builder.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

@@ -13,14 +13,14 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
-#include "model/body.h"
-#include "model/error.h"
-#include "model/paths.h"
+#include "body/body.h"
+#include "core/error.h"
+#include "synth/default_models.h"
 #include "model/poisson.h"
 #include "model/triangle_frames.h"
 #include "synth/database_builder.h"
 #include "synth/shape_json.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

@@ -4,10 +4,10 @@
 #include <cmath>
 #include <fstream>
 
-#include "model/error.h"
-#include "model/paths.h"
+#include "core/error.h"
+#include "body/paths.h"
 #include "synth/population.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 namespace embody {
 namespace {

@@ -8,8 +8,8 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
-#include "model/error.h"
-#include "model/primitives.h"
+#include "core/error.h"
+#include "tests/support/primitives.h"
 
 namespace embody {
 namespace {

@@ -7,10 +7,10 @@
 #include "capture/frame_source.h"
 #include "capture/ply.h"
 #include "capture/recording.h"
-#include "model/error.h"
-#include "model/paths.h"
+#include "core/error.h"
+#include "body/paths.h"
 #include "synth/sequence.h"
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 #include "tracker/silhouette.h"
 
 namespace embody {

@@ -6,7 +6,7 @@
 #include <limits>
 #include <opencv2/imgproc.hpp>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

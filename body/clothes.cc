@@ -1,8 +1,8 @@
-#include "model/clothes.h"
+#include "body/clothes.h"
 
 #include <map>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

@@ -1,4 +1,4 @@
-#include "model/primitives.h"
+#include "tests/support/primitives.h"
 
 #include <Eigen/Geometry>
 #include <array>

@@ -1,10 +1,10 @@
-#include "tests/test_data.h"
+#include "tests/support/test_data.h"
 
 #include <atomic>
 #include <string>
 #include <unistd.h>
 
-#include "model/paths.h"
+#include "body/paths.h"
 
 namespace embody::testing {
 

@@ -9,7 +9,7 @@
 #include <utility>
 #include <vector>
 
-#include "model/makehuman.h"
+#include "body/makehuman.h"
 
 namespace embody {
 

@@ -1,4 +1,4 @@
-#include "model/body.h"
+#include "body/body.h"
 
 #include <nlohmann/json.hpp>
 
@@ -6,7 +6,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

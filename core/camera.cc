@@ -1,4 +1,4 @@
-#include "model/camera.h"
+#include "core/camera.h"
 
 namespace embody {
 

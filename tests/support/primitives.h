@@ -7,7 +7,7 @@
 
 #include <Eigen/Core>
 
-#include "model/mesh.h"
+#include "core/mesh.h"
 
 namespace embody {
 

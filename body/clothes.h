@@ -3,7 +3,7 @@
 // Metres; y up, the body faces +z.
 #pragma once
 
-#include "model/body.h"
+#include "body/body.h"
 
 namespace embody {
 

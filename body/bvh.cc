@@ -1,4 +1,4 @@
-#include "model/bvh.h"
+#include "body/bvh.h"
 
 #include <algorithm>
 #include <cctype>
@@ -12,7 +12,7 @@
 #include <string_view>
 #include <tuple>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

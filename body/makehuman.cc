@@ -1,4 +1,4 @@
-#include "model/makehuman.h"
+#include "body/makehuman.h"
 
 #include <nlohmann/json.hpp>
 
@@ -8,7 +8,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "model/error.h"
+#include "core/error.h"
 
 namespace embody {
 namespace {

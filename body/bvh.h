@@ -1,5 +1,5 @@
 // BVH motion capture: a reader for the Biovision hierarchy format and a retargeter that
-// turns a clip into BodyPoses of the MakeHuman default skeleton (model/makehuman.h).
+// turns a clip into BodyPoses of the MakeHuman default skeleton (body/makehuman.h).
 //
 // BVH conventions used here (the common ones; Blender's importer agrees):
 // - Y is up; lengths are in the file's own units (cm, inches, CMU's 0.45 in, ...).
@@ -19,7 +19,7 @@
 #include <string>
 #include <vector>
 
-#include "model/makehuman.h"
+#include "body/makehuman.h"
 
 namespace embody {
 

@@ -1,4 +1,4 @@
-// Locating test data. MakeHuman data lives in the set-up cache (model/paths.h); the real
+// Locating test data. MakeHuman data lives in the set-up cache (body/paths.h); the real
 // data of ../shared/data is only in a developer's or CI's checkout. Tests needing either
 // skip with a message saying what is missing.
 #pragma once
@@ -7,7 +7,7 @@
 
 #include <filesystem>
 
-#include "model/makehuman.h"
+#include "body/makehuman.h"
 
 namespace embody::testing {
 
