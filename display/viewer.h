@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "display/overlay.h"
+
 namespace embody {
 
 struct ViewerOptions {
@@ -18,16 +20,6 @@ struct ViewerOptions {
   int height = 480;
   bool visible = true;  // false: an offscreen window, for tests and screenshots
   bool vsync = false;   // true: show() waits for the display's refresh
-};
-
-// A polyline or a set of points in image pixels (the frame's coordinates, pixel centres at
-// integers), drawn on top of the frame.
-struct Overlay {
-  std::vector<Eigen::Vector2f> points_px;
-  cv::Scalar colour_bgr;   // 0..255 per channel
-  float width = 2;         // line width or point size, window pixels
-  bool closed = false;     // join the last point back to the first
-  bool as_points = false;  // a square dot at each point instead of a polyline
 };
 
 class Viewer {
