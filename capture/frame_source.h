@@ -1,3 +1,4 @@
+// Public header of embody_capture.
 // The capture layer's one public interface: a FrameSource hands out BGR frames one at a
 // time, whatever produces them (a recording being replayed, a video file, a folder of
 // images, a V4L2 camera). Failures of a device or stream come back as a CaptureStatus

@@ -1,4 +1,5 @@
-// Shared by the capture layer's .cc units only; not part of the public interface.
+// Internal header of embody_capture, shared by its .cc units only: not part of the
+// public interface, not installed.
 #pragma once
 
 #include <cstdint>
@@ -41,6 +42,38 @@ std::string checkFramePattern(const std::string& pattern);
 bool isFramePattern(const std::string& path);
 // `pattern` (already checked) with its conversion replaced by `index`.
 std::string formatFramePattern(const std::string& pattern, int64_t index);
+
+// What the live sources (V4L2, libcamera) share: frames numbered from 0, timestamps in
+// seconds since the first good frame, and the bad-frame policy. Cheap webcams send the odd
+// broken MJPEG frame and pipelines flag one now and then: those are skipped, but
+// kMaxBadFramesInARow in a row end the stream as kCorrupt.
+class LiveFrameCounter {
+ public:
+  static constexpr int kMaxBadFramesInARow = 10;
+
+  // A good frame taken at `device_time_s` (seconds, the device's clock): sets the frame's
+  // index and timestamp and ends a run of broken frames.
+  void good(double device_time_s, Frame& frame) {
+    if (first_timestamp_s_ < 0) first_timestamp_s_ = device_time_s;
+    frame.timestamp_s = device_time_s - first_timestamp_s_;
+    frame.index = next_++;
+    bad_in_a_row_ = 0;
+  }
+
+  // One more broken frame: ok to read on, or kCorrupt naming `source` once that makes
+  // kMaxBadFramesInARow in a row.
+  CaptureStatus broken(const std::string& source) {
+    if (++bad_in_a_row_ < kMaxBadFramesInARow) return {};
+    return makeStatus(CaptureStatus::Code::kCorrupt,
+                      source + ": " + std::to_string(bad_in_a_row_) +
+                          " broken frames in a row (after frame " + std::to_string(next_) + ")");
+  }
+
+ private:
+  int64_t next_ = 0;
+  double first_timestamp_s_ = -1;
+  int bad_in_a_row_ = 0;
+};
 
 // A sidecar of a version this build does not read (openRecording maps it to kUnsupported).
 class UnsupportedRecordingError : public Error {

@@ -41,8 +41,6 @@ using capture_internal::makeStatus;
 
 // A camera that completes no request for this long is treated as gone.
 constexpr std::chrono::milliseconds kFrameTimeout{2000};
-// A frame the pipeline flags as broken now and then is normal; that many in a row is not.
-constexpr int kMaxBadFramesInARow = 10;
 
 std::string errnoText(int negative_errno) { return std::strerror(-negative_errno); }
 
@@ -241,7 +239,7 @@ class LibcameraSource : public FrameSource {
 
   CaptureStatus read(Frame& frame) override {
     if (!sticky_.ok()) return sticky_;
-    for (int bad = 0;;) {
+    for (;;) {
       lc::Request* request = nullptr;
       {
         std::unique_lock lock(mutex_);
@@ -272,9 +270,7 @@ class LibcameraSource : public FrameSource {
                 ? static_cast<double>(ns) * 1e-9
                 : std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
                       .count();
-        if (first_timestamp_s_ < 0) first_timestamp_s_ = t;
-        frame.timestamp_s = t - first_timestamp_s_;
-        frame.index = next_++;
+        frames_.good(t, frame);
       }
       // Hand the request back before anything else: the camera fills it meanwhile.
       request->reuse(lc::Request::ReuseBuffers);
@@ -282,10 +278,7 @@ class LibcameraSource : public FrameSource {
         return sticky_ = makeStatus(r == -ENODEV ? Code::kDeviceLost : Code::kCorrupt,
                                     info_.name + ": queueRequest: " + errnoText(r));
       if (ok) return {};
-      if (++bad >= kMaxBadFramesInARow)
-        return sticky_ = makeStatus(Code::kCorrupt, info_.name + ": " + std::to_string(bad) +
-                                                        " broken frames in a row (after frame " +
-                                                        std::to_string(next_) + ")");
+      if (CaptureStatus status = frames_.broken(info_.name); !status.ok()) return sticky_ = status;
     }
   }
 
@@ -438,8 +431,7 @@ class LibcameraSource : public FrameSource {
   std::vector<lc::Request*> completed_;
   bool disconnected_ = false;
 
-  int64_t next_ = 0;
-  double first_timestamp_s_ = -1;
+  capture_internal::LiveFrameCounter frames_;
   CaptureStatus sticky_;
 };
 

@@ -1,3 +1,4 @@
+// Public header of embody_capture.
 // Rest meshes of recordings as binary little-endian PLY: vertices as float x y z
 // (metres), faces as a uchar count followed by int indices. Readable by Blender and
 // MeshLab.

@@ -1,3 +1,4 @@
+// Public header of embody_capture.
 // Recording format v1 (the reference is docs/recording-format.md): a JSON sidecar
 // NAME.json naming a video, optionally a lossless person-mask video and a rest mesh, with
 // the camera and, when known, per-frame ground truth. The synthetic renderer writes it

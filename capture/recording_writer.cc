@@ -71,6 +71,27 @@ struct RecordingWriter::Impl {
     return stem + "_frames/%06d" + suffix + ".png";
   }
 
+  // Opens `writer` on NAME<suffix><extension> with the first of `codecs` (`defaults` when
+  // empty) that this build opens, else sets up PNG frames; sets the sidecar's `file` and
+  // what was chosen.
+  void openOutput(cv::VideoWriter& writer, const std::string& suffix,
+                  const std::vector<VideoCodec>& codecs, const std::vector<VideoCodec>& defaults,
+                  bool color, std::string& file, std::string& chosen) {
+    if (options.storage == RecordingWriterOptions::Storage::kVideo) {
+      const cv::Size size(recording.width, recording.height);
+      for (const VideoCodec& codec : codecs.empty() ? defaults : codecs) {
+        const std::string name = stem + suffix + codec.extension;
+        if (openWriter(writer, dir / name, codec, recording.fps, size, color)) {
+          file = name;
+          chosen = describe(codec);
+          return;
+        }
+      }
+    }
+    file = usePngFrames(suffix);
+    chosen = kPngFrames;
+  }
+
   void writePng(const cv::Mat& image, const std::string& pattern) {
     const std::filesystem::path file =
         dir / capture_internal::formatFramePattern(pattern, recording.frame_count);
@@ -114,40 +135,11 @@ RecordingWriter::RecordingWriter(const std::filesystem::path& sidecar, Recording
   if (ec) throw Error(m.name() + ": cannot create " + m.dir.string() + ": " + ec.message());
   std::filesystem::remove(sidecar, ec);
 
-  const cv::Size size(r.width, r.height);
-  if (!png) {
-    const auto codecs =
-        m.options.video_codecs.empty() ? defaultVideoCodecs() : m.options.video_codecs;
-    for (const VideoCodec& codec : codecs) {
-      const std::string file = m.stem + codec.extension;
-      if (openWriter(m.video, m.dir / file, codec, r.fps, size, true)) {
-        r.video = file;
-        m.video_codec = describe(codec);
-        break;
-      }
-    }
-  }
-  if (r.video.empty()) {
-    r.video = m.usePngFrames("");
-    m.video_codec = kPngFrames;
-  }
+  m.openOutput(m.video, "", m.options.video_codecs, defaultVideoCodecs(), true, r.video,
+               m.video_codec);
   if (m.options.masks) {
-    if (!png) {
-      const auto codecs =
-          m.options.mask_codecs.empty() ? defaultMaskCodecs() : m.options.mask_codecs;
-      for (const VideoCodec& codec : codecs) {
-        const std::string file = m.stem + "_mask" + codec.extension;
-        if (openWriter(m.mask, m.dir / file, codec, r.fps, size, false)) {
-          r.mask_video = file;
-          m.mask_codec = describe(codec);
-          break;
-        }
-      }
-    }
-    if (r.mask_video.empty()) {
-      r.mask_video = m.usePngFrames("_mask");
-      m.mask_codec = kPngFrames;
-    }
+    m.openOutput(m.mask, "_mask", m.options.mask_codecs, defaultMaskCodecs(), false,
+                 r.mask_video, m.mask_codec);
   }
 }
 

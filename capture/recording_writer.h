@@ -1,3 +1,4 @@
+// Public header of embody_capture.
 // Writes a recording (docs/recording-format.md): the colour video, optionally a lossless
 // mask video and a rest mesh, and on finish() the sidecar. The synthetic renderer and a
 // live `embody record` both write through this.

@@ -25,8 +25,6 @@ using capture_internal::makeStatus;
 constexpr int kBufferCount = 4;
 // A camera that sends nothing for this long is treated as gone.
 constexpr int kFrameTimeoutMs = 5000;
-// Cheap webcams send the odd broken MJPEG frame; that many in a row is not "odd".
-constexpr int kMaxBadFramesInARow = 10;
 
 int xioctl(int fd, unsigned long request, void* arg) {
   int r;
@@ -108,25 +106,17 @@ class V4l2Source : public FrameSource {
 
   CaptureStatus read(Frame& frame) override {
     if (!sticky_.ok()) return sticky_;
-    for (int bad = 0;;) {
+    for (;;) {
       v4l2_buffer buf{};
       if (CaptureStatus status = dequeue(buf); !status.ok()) return sticky_ = status;
       const bool ok = (buf.flags & V4L2_BUF_FLAG_ERROR) == 0 && convert(buf, frame.image);
-      if (ok) {
-        const double t = buf.timestamp.tv_sec + buf.timestamp.tv_usec * 1e-6;
-        if (first_timestamp_s_ < 0) first_timestamp_s_ = t;
-        frame.timestamp_s = t - first_timestamp_s_;
-        frame.index = next_++;
-      }
+      if (ok) frames_.good(buf.timestamp.tv_sec + buf.timestamp.tv_usec * 1e-6, frame);
       // Hand the buffer back before anything else: the driver fills it meanwhile.
       if (xioctl(fd_, VIDIOC_QBUF, &buf) == -1)
         return sticky_ = makeStatus(isDeviceGone(errno) ? Code::kDeviceLost : Code::kCorrupt,
                                     info_.name + ": VIDIOC_QBUF: " + errnoText());
       if (ok) return {};
-      if (++bad >= kMaxBadFramesInARow)
-        return sticky_ = makeStatus(Code::kCorrupt, info_.name + ": " + std::to_string(bad) +
-                                                        " broken frames in a row (after frame " +
-                                                        std::to_string(next_) + ")");
+      if (CaptureStatus status = frames_.broken(info_.name); !status.ok()) return sticky_ = status;
     }
   }
 
@@ -183,8 +173,7 @@ class V4l2Source : public FrameSource {
   uint32_t bytes_per_line_;
   std::vector<MappedBuffer> buffers_;
   bool streaming_ = false;
-  int64_t next_ = 0;
-  double first_timestamp_s_ = -1;
+  capture_internal::LiveFrameCounter frames_;
   CaptureStatus sticky_;
 };
 
