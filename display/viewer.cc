@@ -161,6 +161,19 @@ VARYING vec3 v_colour;
 void main() { FRAG_COLOUR = vec4(v_colour, 1.0); }
 )";
 
+// Whether a shader compiled or a program linked (`status`: GL_COMPILE_STATUS or
+// GL_LINK_STATUS, read with `get_iv`); if not, *error is `what` and the driver's log.
+bool builtOrSayWhy(GLuint object, GLenum status, PFNGLGETSHADERIVPROC get_iv,
+                   PFNGLGETSHADERINFOLOGPROC get_log, const char* what, std::string* error) {
+  GLint ok = GL_FALSE;
+  get_iv(object, status, &ok);
+  if (ok) return true;
+  char log[1024] = "";
+  get_log(object, sizeof(log), nullptr, log);
+  *error = std::string(what) + log;
+  return false;
+}
+
 // The frame's quad fills the viewport; texture row 0 (the image's top row) at the top.
 constexpr float kImageQuad[] = {
     // x, y (NDC), u, v
@@ -250,16 +263,12 @@ GLuint Viewer::Impl::compileProgram(const char* vertex_source, const char* fragm
     const char* parts[] = {prefix, source};
     gl.ShaderSource(shader, 2, parts, nullptr);
     gl.CompileShader(shader);
-    GLint ok = GL_FALSE;
-    gl.GetShaderiv(shader, GL_COMPILE_STATUS, &ok);
-    if (!ok) {
-      char log[1024] = "";
-      gl.GetShaderInfoLog(shader, sizeof(log), nullptr, log);
-      *error = std::string("shader does not compile: ") + log;
-      gl.DeleteShader(shader);
-      return 0;
+    if (builtOrSayWhy(shader, GL_COMPILE_STATUS, gl.GetShaderiv, gl.GetShaderInfoLog,
+                      "shader does not compile: ", error)) {
+      return shader;
     }
-    return shader;
+    gl.DeleteShader(shader);
+    return 0;
   };
   const GLuint vertex =
       compile(GL_VERTEX_SHADER, core_profile ? kVertexPrefix330 : kVertexPrefix120, vertex_source);
@@ -273,12 +282,8 @@ GLuint Viewer::Impl::compileProgram(const char* vertex_source, const char* fragm
     gl.BindAttribLocation(program, 0, first_attribute);
     gl.BindAttribLocation(program, 1, second_attribute);
     gl.LinkProgram(program);
-    GLint ok = GL_FALSE;
-    gl.GetProgramiv(program, GL_LINK_STATUS, &ok);
-    if (!ok) {
-      char log[1024] = "";
-      gl.GetProgramInfoLog(program, sizeof(log), nullptr, log);
-      *error = std::string("shaders do not link: ") + log;
+    if (!builtOrSayWhy(program, GL_LINK_STATUS, gl.GetProgramiv, gl.GetProgramInfoLog,
+                       "shaders do not link: ", error)) {
       gl.DeleteProgram(program);
       program = 0;
     }
