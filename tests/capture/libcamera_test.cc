@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "capture/frame_source.h"
+#include "tests/capture/live_frames.h"
 
 namespace embody {
 namespace {
@@ -39,12 +40,23 @@ std::string firstCamera(std::string& why) {
   return cameras.front();
 }
 
-TEST(Libcamera, ListingDoesNotCrash) {
-  // Twice: the shared CameraManager is started and stopped each time.
+TEST(Libcamera, ListingIsStable) {
+  std::unique_ptr<FrameSource> source;
+  const CaptureStatus probe = openLibcamera("embody-probe-none", 640, 480, 30, source);
   const std::vector<std::string> first = listLibcameraCameras();
-  const std::vector<std::string> second = listLibcameraCameras();
-  EXPECT_EQ(first, second);
-  for (const std::string& id : first) EXPECT_FALSE(id.empty());
+  if (builtWithoutLibcamera(probe)) {
+    EXPECT_TRUE(first.empty()) << "a build without libcamera lists no camera";
+    return;
+  }
+  // The probe's kNotFound names the cameras there are: the listing must agree.
+  EXPECT_EQ(probe.code, Code::kNotFound) << probe.toString();
+  for (const std::string& id : first) {
+    EXPECT_FALSE(id.empty());
+    EXPECT_TRUE(contains(probe.message, id)) << probe.message;
+  }
+  // Again: the shared CameraManager is started and stopped each time, and a second start
+  // must see the same cameras.
+  EXPECT_EQ(listLibcameraCameras(), first);
 }
 
 TEST(Libcamera, UnknownCameraIsNotFound) {
@@ -97,23 +109,7 @@ TEST(Libcamera, ReadsFramesFromARealCamera) {
   // second one (libcamera aborts on that).
   EXPECT_EQ(listLibcameraCameras(), cameras);
 
-  Frame frame;
-  double last = -1;
-  bool varies = false;
-  for (int i = 0; i < 10; ++i) {
-    const CaptureStatus status = source->read(frame);
-    ASSERT_TRUE(status.ok()) << status.toString();
-    EXPECT_EQ(frame.index, i);
-    ASSERT_EQ(frame.image.type(), CV_8UC3);
-    EXPECT_EQ(frame.image.cols, source->info().width);
-    EXPECT_EQ(frame.image.rows, source->info().height);
-    EXPECT_GT(frame.timestamp_s, last);
-    last = frame.timestamp_s;
-    cv::Scalar mean, stddev;
-    cv::meanStdDev(frame.image, mean, stddev);
-    if (stddev[0] + stddev[1] + stddev[2] > 1.0) varies = true;
-  }
-  EXPECT_TRUE(varies) << "every frame was one flat colour";
+  EXPECT_TRUE(testing::expectLiveFrames(*source, 10)) << "every frame was one flat colour";
 }
 
 TEST(Libcamera, OpeningTwiceInARowShutsDownCleanly) {

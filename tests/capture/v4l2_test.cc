@@ -6,6 +6,7 @@
 
 #include "capture/frame_source.h"
 #include "tests/capture/clip.h"
+#include "tests/capture/live_frames.h"
 #include "tests/support/test_data.h"
 
 namespace embody {
@@ -64,18 +65,7 @@ TEST(V4l2, ReadsFramesFromARealCamera) {
   ASSERT_TRUE(opened.ok()) << opened.toString();
   EXPECT_EQ(source->info().frame_count, -1) << "a camera is live";
   EXPECT_GT(source->info().width, 0);
-  Frame frame;
-  double last = -1;
-  for (int i = 0; i < 5; ++i) {
-    const CaptureStatus status = source->read(frame);
-    ASSERT_TRUE(status.ok()) << status.toString();
-    EXPECT_EQ(frame.index, i);
-    EXPECT_EQ(frame.image.type(), CV_8UC3);
-    EXPECT_EQ(frame.image.cols, source->info().width);
-    EXPECT_EQ(frame.image.rows, source->info().height);
-    EXPECT_GT(frame.timestamp_s, last);
-    last = frame.timestamp_s;
-  }
+  testing::expectLiveFrames(*source, 5);
 }
 
 }  // namespace

@@ -8,35 +8,12 @@
 #include <string>
 
 #include "core/error.h"
+#include "tests/display/overlay_scene.h"
 
 namespace embody {
 namespace {
 
-const cv::Vec3b kRed(0, 0, 255), kGreen(0, 255, 0), kBlue(255, 0, 0), kWhite(255, 255, 255);
-const cv::Vec3b kBlack(0, 0, 0), kGrey(128, 128, 128), kYellow(0, 255, 255), kMagenta(255, 0, 255);
-
-// Red, green / blue, white quadrants.
-cv::Mat quadrants(int width, int height) {
-  cv::Mat frame(height, width, CV_8UC3);
-  const int half_w = width / 2, half_h = height / 2;
-  frame(cv::Rect(0, 0, half_w, half_h)).setTo(cv::Scalar(kRed));
-  frame(cv::Rect(half_w, 0, width - half_w, half_h)).setTo(cv::Scalar(kGreen));
-  frame(cv::Rect(0, half_h, half_w, height - half_h)).setTo(cv::Scalar(kBlue));
-  frame(cv::Rect(half_w, half_h, width - half_w, height - half_h)).setTo(cv::Scalar(kWhite));
-  return frame;
-}
-
-::testing::AssertionResult colourNear(const cv::Mat& image, int x, int y, cv::Vec3b expected,
-                                      int tolerance = 2) {
-  const cv::Vec3b actual = image.at<cv::Vec3b>(y, x);
-  for (int c = 0; c < 3; ++c) {
-    if (std::abs(actual[c] - expected[c]) > tolerance) {
-      return ::testing::AssertionFailure()
-             << "pixel (" << x << ", " << y << ") is BGR " << actual << ", expected " << expected;
-    }
-  }
-  return ::testing::AssertionSuccess();
-}
+using namespace embody::testing;
 
 // Quadrant centres of a window-sized read-back.
 void expectQuadrants(const cv::Mat& shown) {
@@ -88,12 +65,8 @@ TEST_F(ViewerTest, QuadrantColoursComeBackPixelExact) {
   expectQuadrants(shown);
   // At 1:1 the quadrant edges fall exactly between pixels 159 | 160 and 119 | 120: no
   // flip, shift or blur.
-  EXPECT_TRUE(colourNear(shown, 0, 0, kRed));
-  EXPECT_TRUE(colourNear(shown, 159, 119, kRed));
-  EXPECT_TRUE(colourNear(shown, 160, 119, kGreen));
-  EXPECT_TRUE(colourNear(shown, 159, 120, kBlue));
-  EXPECT_TRUE(colourNear(shown, 160, 120, kWhite));
-  EXPECT_TRUE(colourNear(shown, 319, 239, kWhite));
+  expectColours(shown, {{0, 0, kRed}, {159, 119, kRed}, {160, 119, kGreen},
+                        {159, 120, kBlue}, {160, 120, kWhite}, {319, 239, kWhite}});
 }
 
 TEST_F(ViewerTest, VisibleWindowShowsTheSame) {
@@ -108,39 +81,10 @@ TEST_F(ViewerTest, VisibleWindowShowsTheSame) {
 TEST_F(ViewerTest, OverlaysAreDrawnWhereTheirPixelsAre) {
   auto viewer = open(hiddenWindow());
   ASSERT_TRUE(viewer);
-  const cv::Mat grey(240, 320, CV_8UC3, cv::Scalar(kGrey));
-  Overlay line;
-  line.points_px = {{20, 100}, {300, 100}};
-  line.colour_bgr = cv::Scalar(kYellow);
-  line.width = 3;  // rows 99..101
-  Overlay dots;
-  dots.points_px = {{50, 50}, {250, 200}};
-  dots.colour_bgr = cv::Scalar(kMagenta);
-  dots.width = 5;  // 5x5 squares
-  dots.as_points = true;
-  Overlay triangle;  // closed: its last side runs from (200, 180) back to (200, 140)
-  triangle.points_px = {{200, 140}, {260, 180}, {200, 180}};
-  triangle.colour_bgr = cv::Scalar(kBlue);
-  triangle.width = 1;
-  triangle.closed = true;
-  const Overlay overlays[] = {line, dots, triangle};
-  viewer->show(grey, overlays);
-  const cv::Mat shown = viewer->readBack();
-
-  for (int y : {99, 100, 101}) EXPECT_TRUE(colourNear(shown, 160, y, kYellow));
-  EXPECT_TRUE(colourNear(shown, 160, 97, kGrey));
-  EXPECT_TRUE(colourNear(shown, 160, 103, kGrey));
-  EXPECT_TRUE(colourNear(shown, 20, 100, kYellow));
-  EXPECT_TRUE(colourNear(shown, 310, 100, kGrey));
-
-  EXPECT_TRUE(colourNear(shown, 50, 50, kMagenta));
-  EXPECT_TRUE(colourNear(shown, 52, 48, kMagenta));
-  EXPECT_TRUE(colourNear(shown, 55, 50, kGrey));
-  EXPECT_TRUE(colourNear(shown, 250, 200, kMagenta));
-
-  EXPECT_TRUE(colourNear(shown, 200, 160, kBlue));  // the closing side
-  EXPECT_TRUE(colourNear(shown, 230, 180, kBlue));
-  EXPECT_TRUE(colourNear(shown, 215, 170, kGrey));  // inside: outlines are not filled
+  const std::vector<Overlay> scene = overlayScene();
+  viewer->show(greyFrame(), scene);
+  // Dots are squares on screen, discs in drawOverlays(): the probes are inside both.
+  expectOverlayScene(viewer->readBack());
 }
 
 TEST_F(ViewerTest, FramesOfChangingSizeAreScaledToTheWindow) {
@@ -173,19 +117,13 @@ TEST_F(ViewerTest, OtherAspectRatiosGetBlackBars) {
   ASSERT_TRUE(viewer);
   viewer->show(quadrants(120, 240));  // tall: 120 px wide in the middle of 320
   const cv::Mat shown = viewer->readBack();
-  EXPECT_TRUE(colourNear(shown, 50, 120, kBlack));
-  EXPECT_TRUE(colourNear(shown, 270, 120, kBlack));
-  EXPECT_TRUE(colourNear(shown, 130, 60, kRed));
-  EXPECT_TRUE(colourNear(shown, 190, 60, kGreen));
-  EXPECT_TRUE(colourNear(shown, 130, 180, kBlue));
-  EXPECT_TRUE(colourNear(shown, 190, 180, kWhite));
+  expectColours(shown, {{50, 120, kBlack}, {270, 120, kBlack}, {130, 60, kRed},
+                        {190, 60, kGreen}, {130, 180, kBlue}, {190, 180, kWhite}});
 
   viewer->show(quadrants(640, 120));  // wide: 320x60 in the middle of 240
   const cv::Mat wide = viewer->readBack();
-  EXPECT_TRUE(colourNear(wide, 160, 40, kBlack));
-  EXPECT_TRUE(colourNear(wide, 160, 200, kBlack));
-  EXPECT_TRUE(colourNear(wide, 80, 110, kRed));
-  EXPECT_TRUE(colourNear(wide, 240, 130, kWhite));
+  expectColours(wide, {{160, 40, kBlack}, {160, 200, kBlack}, {80, 110, kRed},
+                       {240, 130, kWhite}});
 }
 
 TEST_F(ViewerTest, RegionOfALargerImageIsShown) {
