@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <Eigen/Geometry>  // cross()
 #include <cmath>
 #include <cstdint>
 #include <limits>
