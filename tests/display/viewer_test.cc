@@ -15,6 +15,17 @@ namespace {
 
 using namespace embody::testing;
 
+// Red, green / blue, white quadrants.
+cv::Mat quadrants(int width, int height) {
+  cv::Mat frame(height, width, CV_8UC3);
+  const int half_w = width / 2, half_h = height / 2;
+  frame(cv::Rect(0, 0, half_w, half_h)).setTo(cv::Scalar(kRed));
+  frame(cv::Rect(half_w, 0, width - half_w, half_h)).setTo(cv::Scalar(kGreen));
+  frame(cv::Rect(0, half_h, half_w, height - half_h)).setTo(cv::Scalar(kBlue));
+  frame(cv::Rect(half_w, half_h, width - half_w, height - half_h)).setTo(cv::Scalar(kWhite));
+  return frame;
+}
+
 // Quadrant centres of a window-sized read-back.
 void expectQuadrants(const cv::Mat& shown) {
   const int w = shown.cols, h = shown.rows;

@@ -162,7 +162,9 @@ TEST(Pipeline, SourceWithoutMasksIsSegmented) {
     EXPECT_FALSE(f.mask_recorded);
     EXPECT_EQ(f.total, -1) << "the source does not know its length";
     if (f.number < 15) {
-      if (f.number > 0) EXPECT_EQ(f.status, SilhouetteStatus::kEmpty) << f.number;
+      if (f.number > 0) {
+        EXPECT_EQ(f.status, SilhouetteStatus::kEmpty) << f.number;
+      }
     } else if (f.status == SilhouetteStatus::kOk) {
       const cv::Rect found = f.silhouette.bounding_box;
       const cv::Rect truth = MovingSquareSource::square(f.frame.index);
