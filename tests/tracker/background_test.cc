@@ -23,8 +23,9 @@ cv::Mat background() {
   return image;
 }
 
-// The square's place in frame `i`: it moves 3 pixels right per frame.
-cv::Rect squareAt(int i) { return cv::Rect(10 + 3 * i, 45, kSquarePx, kSquarePx); }
+// The square's place in frame `i`: it moves 8 pixels right per frame (a uniform square that
+// lingers over the same pixels fades into the background).
+cv::Rect squareAt(int i) { return cv::Rect(10 + 8 * i, 45, kSquarePx, kSquarePx); }
 
 cv::Mat frameWithSquare(const cv::Mat& scene, int i) {
   cv::Mat frame = scene.clone();
@@ -45,8 +46,8 @@ TEST(Background, MovingSquareIsForegroundAndTheSceneIsNot) {
   const cv::Mat scene = background();
   auto segmenter = createMixtureSegmenter();
   cv::Mat mask;
-  learn(*segmenter, scene, 20, mask);
-  for (int i = 0; i < 25; ++i) {
+  learn(*segmenter, scene, 60, mask);
+  for (int i = 0; i < 15; ++i) {
     segmenter->apply(frameWithSquare(scene, i), mask);
     ASSERT_EQ(mask.type(), CV_8UC1);
     ASSERT_EQ(mask.size(), scene.size());
@@ -63,10 +64,10 @@ TEST(Background, SilhouetteOfTheMovingSquareIsTheSquare) {
   auto segmenter = createMixtureSegmenter();
   cv::Mat mask;
   learn(*segmenter, scene, 20, mask);
-  segmenter->apply(frameWithSquare(scene, 10), mask);
+  segmenter->apply(frameWithSquare(scene, 5), mask);
   Silhouette silhouette;
   ASSERT_EQ(extractSilhouette(mask, SilhouetteOptions{}, silhouette), SilhouetteStatus::kOk);
-  const cv::Rect expected = squareAt(10);
+  const cv::Rect expected = squareAt(5);
   EXPECT_LE(std::abs(silhouette.bounding_box.x - expected.x), 2);
   EXPECT_LE(std::abs(silhouette.bounding_box.y - expected.y), 2);
   EXPECT_LE(std::abs(silhouette.bounding_box.width - expected.width), 3);

@@ -74,28 +74,35 @@ double fractionAbove(const std::vector<double>& values, size_t first, double thr
   return static_cast<double>(n) / static_cast<double>(values.size() - first);
 }
 
-// The static camera of walk_side: once the model has learned the empty room, the segmented
-// person matches the stored mask.
+// The static camera of walk_side: the person is there from the first frame, so the model
+// needs a second or so to tell them from the room; from then on the segmented person
+// matches the stored mask.
 TEST(Pipeline, BackgroundModelFindsTheWalkingPerson) {
   const SegmentedRun run = segmentBundled("walk_side.json");
   ASSERT_EQ(run.report.frames, 75);
   EXPECT_EQ(run.report.segmented_frames, 75);
   EXPECT_EQ(statusSum(run.report), 75);
   ASSERT_EQ(run.iou.size(), 75u);
-  EXPECT_GE(fractionAbove(run.iou, 10, 0.6), 0.9);
-  const auto ok = std::count(run.status.begin() + 10, run.status.end(), SilhouetteStatus::kOk);
-  EXPECT_GE(ok, 60) << "a silhouette on nearly every frame once learned";
-  EXPECT_EQ(run.report.silhouette_status.at("ok"), std::count(run.status.begin(), run.status.end(),
-                                                               SilhouetteStatus::kOk));
+  constexpr size_t kLearned = 35;  // frames
+  EXPECT_GE(fractionAbove(run.iou, kLearned, 0.75), 0.95);
+  EXPECT_LT(fractionAbove(run.iou, 0, 0.75), 0.7) << "the first frames are still learning";
+  const auto ok = std::count(run.status.begin() + kLearned, run.status.end(),
+                             SilhouetteStatus::kOk);
+  EXPECT_EQ(ok, 75 - static_cast<int>(kLearned)) << "a silhouette on every learned frame";
+  EXPECT_EQ(run.report.silhouette_status.at("ok"),
+            std::count(run.status.begin(), run.status.end(), SilhouetteStatus::kOk));
   EXPECT_GT(run.report.meanContourPoints(), 50);
 }
 
-TEST(Pipeline, BackgroundModelOnTheOrbitingCamera) {
+// poses_orbit's camera moves around the person: a background model of a static camera
+// cannot follow, and the pipeline must not quietly fall back on the stored masks.
+TEST(Pipeline, BackgroundModelFailsOnTheOrbitingCamera) {
   const SegmentedRun run = segmentBundled("poses_orbit.json");
   ASSERT_EQ(run.report.frames, 61);
   EXPECT_EQ(run.report.segmented_frames, 61);
   EXPECT_EQ(statusSum(run.report), 61);
   ASSERT_EQ(run.iou.size(), 61u);
+  EXPECT_EQ(fractionAbove(run.iou, 0, 0.5), 0.0);
 }
 
 // Without --segment, the stored masks are used as they are.
@@ -138,12 +145,16 @@ class MovingSquareSource final : public FrameSource {
   CaptureStatus read(Frame& frame) override {
     if (next_ >= frames_) return last_;
     scene_.copyTo(frame.image);
-    // Still for the first 15 frames (the model learns the scene), then moving.
-    if (next_ >= 15) cv::rectangle(frame.image, square(next_), cv::Scalar(20, 200, 240), -1);
+    // Still for the first kStill frames (the model learns the scene), then moving.
+    if (next_ >= kStill) cv::rectangle(frame.image, square(next_), cv::Scalar(20, 200, 240), -1);
     frame.index = next_++;
     return {};
   }
-  static cv::Rect square(int64_t i) { return cv::Rect(static_cast<int>(3 * i) - 30, 40, 30, 40); }
+  static constexpr int kStill = 30;
+  // 10 pixels a frame: slower, a uniform square would fade into the background.
+  static cv::Rect square(int64_t i) {
+    return cv::Rect(static_cast<int>(10 * (i - kStill)) + 5, 40, 30, 40);
+  }
 
  private:
   SourceInfo info_;
@@ -156,28 +167,30 @@ class MovingSquareSource final : public FrameSource {
 CaptureStatus endOfStream() { return {CaptureStatus::Code::kEndOfStream, ""}; }
 
 TEST(Pipeline, SourceWithoutMasksIsSegmented) {
-  MovingSquareSource source(40, endOfStream());
+  constexpr int kStill = MovingSquareSource::kStill, kFrames = kStill + 12;
+  MovingSquareSource source(kFrames, endOfStream());
   int squares_found = 0;
   const PipelineReport report = runPipeline(source, {}, [&](const PipelineFrame& f) {
     EXPECT_FALSE(f.mask_recorded);
     EXPECT_EQ(f.total, -1) << "the source does not know its length";
-    if (f.number < 15) {
+    if (f.number < kStill) {
       if (f.number > 0) {
         EXPECT_EQ(f.status, SilhouetteStatus::kEmpty) << f.number;
       }
     } else if (f.status == SilhouetteStatus::kOk) {
       const cv::Rect found = f.silhouette.bounding_box;
       const cv::Rect truth = MovingSquareSource::square(f.frame.index);
-      if (std::abs(found.x - truth.x) <= 2 && std::abs(found.width - truth.width) <= 3) {
+      if (std::abs(found.x - truth.x) <= 2 && std::abs(found.width - truth.width) <= 3 &&
+          std::abs(found.height - truth.height) <= 3) {
         ++squares_found;
       }
     }
     return true;
   });
-  EXPECT_EQ(report.frames, 40);
-  EXPECT_EQ(report.segmented_frames, 40);
-  EXPECT_GE(squares_found, 22) << "the square, on nearly all of the 25 frames it moves";
-  EXPECT_GE(report.silhouette_status.at("empty mask"), 14);
+  EXPECT_EQ(report.frames, kFrames);
+  EXPECT_EQ(report.segmented_frames, kFrames);
+  EXPECT_EQ(squares_found, 12) << "the square, on every frame it moves";
+  EXPECT_GE(report.silhouette_status.at("empty mask"), kStill - 1);
 }
 
 TEST(Pipeline, MaxFramesAndAStoppingObserverEndTheRun) {
