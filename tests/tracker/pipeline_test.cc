@@ -47,7 +47,8 @@ struct SegmentedRun {
   std::vector<SilhouetteStatus> status;
 };
 
-SegmentedRun segmentBundled(const std::string& name) {
+// Checks that every one of the recording's `frames` frames was segmented and counted.
+SegmentedRun segmentBundled(const std::string& name, int frames) {
   SegmentedRun run;
   std::unique_ptr<FrameSource> source = openBundled(name);
   if (!source) return run;
@@ -63,6 +64,9 @@ SegmentedRun segmentBundled(const std::string& name) {
     run.status.push_back(f.status);
     return true;
   });
+  EXPECT_EQ(run.report.frames, frames);
+  EXPECT_EQ(run.report.segmented_frames, frames);
+  EXPECT_EQ(statusSum(run.report), frames);
   return run;
 }
 
@@ -78,10 +82,7 @@ double fractionAbove(const std::vector<double>& values, size_t first, double thr
 // needs a second or so to tell them from the room; from then on the segmented person
 // matches the stored mask.
 TEST(Pipeline, BackgroundModelFindsTheWalkingPerson) {
-  const SegmentedRun run = segmentBundled("walk_side.json");
-  ASSERT_EQ(run.report.frames, 75);
-  EXPECT_EQ(run.report.segmented_frames, 75);
-  EXPECT_EQ(statusSum(run.report), 75);
+  const SegmentedRun run = segmentBundled("walk_side.json", 75);
   ASSERT_EQ(run.iou.size(), 75u);
   constexpr size_t kLearned = 35;  // frames
   EXPECT_GE(fractionAbove(run.iou, kLearned, 0.75), 0.95);
@@ -97,10 +98,7 @@ TEST(Pipeline, BackgroundModelFindsTheWalkingPerson) {
 // poses_orbit's camera moves around the person: a background model of a static camera
 // cannot follow, and the pipeline must not quietly fall back on the stored masks.
 TEST(Pipeline, BackgroundModelFailsOnTheOrbitingCamera) {
-  const SegmentedRun run = segmentBundled("poses_orbit.json");
-  ASSERT_EQ(run.report.frames, 61);
-  EXPECT_EQ(run.report.segmented_frames, 61);
-  EXPECT_EQ(statusSum(run.report), 61);
+  const SegmentedRun run = segmentBundled("poses_orbit.json", 61);
   ASSERT_EQ(run.iou.size(), 61u);
   EXPECT_EQ(fractionAbove(run.iou, 0, 0.5), 0.0);
 }
