@@ -14,16 +14,22 @@ function(embody_add_library name)
   target_compile_definitions(${name} PUBLIC EMBODY_VERSION="${PROJECT_VERSION}")
 endfunction()
 
-# One GoogleTest executable per area, registered as one ctest name.
+# One GoogleTest executable per area (or per named group of an area's sources),
+# registered as one ctest name. Its main (embody_test_main, tests/support/gtest_main.cc)
+# exits with 77 when every test skipped, which ctest shows as skipped; a run with some
+# tests skipped passes (GoogleTest lists them). LABELS: the area and "fast" or "slow".
+# One entry per program rather than gtest_discover_tests: the MakeHuman load, the
+# tracking topology and the small databases are built once per program, not per test.
 function(embody_add_test area)
   cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;LABELS" ${ARGN})
   set(exe embody_${area}_tests)
   add_executable(${exe} ${ARG_SOURCES})
-  target_link_libraries(${exe} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  target_link_libraries(${exe} PRIVATE ${ARG_DEPS} embody_test_main GTest::gtest)
   target_compile_definitions(${exe} PRIVATE
     EMBODY_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     EMBODY_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
   add_test(NAME ${area} COMMAND ${exe})
+  set_tests_properties(${area} PROPERTIES SKIP_RETURN_CODE 77)
   if(ARG_LABELS)
     set_tests_properties(${area} PROPERTIES LABELS "${ARG_LABELS}")
   endif()

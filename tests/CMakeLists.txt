@@ -1,17 +1,66 @@
-# Test support: locating test data, the shared MakeHuman load, small synthetic meshes.
-add_library(embody_test_support STATIC support/test_data.cc support/primitives.cc)
-target_link_libraries(embody_test_support PUBLIC embody_body GTest::gtest)
+# Test support. embody_test_support: data directories, scratch directories and small
+# synthetic meshes, on core only. embody_test_makehuman: the shared MakeHuman load
+# (tests/support/test_data.h), on body. embody_test_main: GoogleTest's main that reports
+# an all-skipped run to ctest as skipped (cmake/embody.cmake).
+add_library(embody_test_support STATIC support/data_dirs.cc support/primitives.cc)
+target_link_libraries(embody_test_support PUBLIC embody_core GTest::gtest)
 target_compile_definitions(embody_test_support PRIVATE
   EMBODY_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+add_library(embody_test_makehuman STATIC support/test_data.cc)
+target_link_libraries(embody_test_makehuman PUBLIC embody_test_support embody_body)
+add_library(embody_test_main STATIC support/gtest_main.cc)
+target_link_libraries(embody_test_main PUBLIC GTest::gtest)
 
-# One ctest name per area; the tests needing MakeHuman data skip when it is absent.
-foreach(area model capture tracker display synth)
+# One test program per area, linking that layer and what is below it. Sources that need
+# a layer above their area's are integration tests with their own program (below), so
+# that the area's program links its layer only. Labels: "fast" runs in the developer's
+# inner loop (scripts/test.sh --fast), "slow" loads and shapes MakeHuman bodies or trains
+# models.
+set(core_deps embody_core embody_test_support)
+set(core_speed fast)
+set(body_deps embody_body embody_test_makehuman)
+set(body_speed slow)
+set(model_deps embody_model embody_test_support nlohmann_json::nlohmann_json)
+set(model_speed fast)
+# bilinear_model_test.cc trains on small databases made by synth's builder from MakeHuman
+# bodies: model + body + synth, in the program model_training.
+set(model_integration model/bilinear_model_test.cc)
+set(capture_deps embody_capture embody_test_support)
+set(capture_speed fast)
+# capture: the recordings the tracker's tests replay.
+set(tracker_deps embody_tracker embody_capture embody_test_support)
+set(tracker_speed fast)
+set(display_deps embody_display embody_test_support)
+set(display_speed fast)
+# sequence_test.cc checks rendered recordings with the tracker's silhouette extraction
+# (what the tracker will see), so synth's program links the tracker too.
+set(synth_deps embody_synth embody_tracker embody_test_makehuman nlohmann_json::nlohmann_json)
+set(synth_speed slow)
+# The model evaluation trains models and evaluates the default one: the slowest program.
+set(synth_integration synth/model_evaluation_test.cc)
+
+set(areas core body model capture tracker synth)
+if(TARGET embody_display)  # a build without the viewer has no display tests
+  list(APPEND areas display)
+endif()
+foreach(area ${areas})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*_test.cc)
+  foreach(integration ${${area}_integration})
+    list(REMOVE_ITEM sources ${CMAKE_CURRENT_SOURCE_DIR}/${integration})
+  endforeach()
   if(sources)
-    embody_add_test(${area} SOURCES ${sources}
-      DEPS embody_${area} embody_test_support embody_synth embody_tracker nlohmann_json::nlohmann_json)
+    embody_add_test(${area} SOURCES ${sources} DEPS ${${area}_deps} LABELS "${area};${${area}_speed}")
   endif()
 endforeach()
+embody_add_test(model_training SOURCES model/bilinear_model_test.cc
+  DEPS embody_model embody_synth embody_test_makehuman nlohmann_json::nlohmann_json
+  LABELS "model;slow")
+# The default model's accuracy against the baseline of `embody eval model --json`.
+embody_add_test(model_evaluation SOURCES synth/model_evaluation_test.cc
+  DEPS embody_synth embody_test_makehuman nlohmann_json::nlohmann_json
+  LABELS "synth;slow")
+target_compile_definitions(embody_model_evaluation_tests PRIVATE
+  EMBODY_BASELINE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/baselines")
 
 # The command line: version, help of every subcommand, the main job on a bundled
 # recording, and a clear error for a missing file.
@@ -37,5 +86,7 @@ set_tests_properties(apps_replay_missing PROPERTIES WILL_FAIL TRUE)
 add_test(NAME apps_replay_missing_message COMMAND embody replay /nonexistent/clip.json)
 set_tests_properties(apps_replay_missing_message PROPERTIES
   PASS_REGULAR_EXPRESSION "error: .*/nonexistent/clip.json")
-set_tests_properties(apps_version apps_replay_bundled apps_replay_missing apps_replay_missing_message
-  PROPERTIES LABELS "apps;fast")
+# Every command-line test takes well under a second (the bundled replay: a few).
+get_property(tests DIRECTORY PROPERTY TESTS)
+list(FILTER tests INCLUDE REGEX "^apps_")
+set_tests_properties(${tests} PROPERTIES LABELS "apps;fast")

@@ -1,7 +1,7 @@
 // The Poisson rebuild (model/poisson.h): exact recovery of meshes from their own maps,
 // least squares for inconsistent maps, translation handling, the solver back ends, no
-// allocation per call, bad input; then the MakeHuman round trip mesh -> (R, D) -> maps ->
-// mesh at tracking and full resolution.
+// allocation per call, bad input. The MakeHuman round trip mesh -> (R, D) -> maps -> mesh
+// is in tests/synth/makehuman_tracking_test.cc.
 #include "model/poisson.h"
 
 #include <gtest/gtest.h>
@@ -9,20 +9,14 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
-#include <memory>
 #include <random>
 #include <string>
 
-#include "body/body.h"
 #include "core/error.h"
-#include "body/makehuman.h"
-#include "body/paths.h"
 #include "tests/support/primitives.h"
 #include "model/rotation.h"
 #include "model/topology.h"
 #include "model/triangle_frames.h"
-#include "tests/support/test_data.h"
-#include "synth/makehuman_tracking.h"
 
 namespace embody {
 namespace {
@@ -364,71 +358,6 @@ TEST(Poisson, BadInput) {
   Mesh out_of_range = cube;
   out_of_range.triangles(0, 0) = -1;
   EXPECT_THROW(PoissonRebuild(out_of_range.vertices, out_of_range.triangles), Error);
-}
-
-// --- The MakeHuman body: the round trip mesh -> (R, D) -> maps -> mesh.
-
-class PoissonMakehuman : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    if (!testing::haveMakehuman()) return;
-    data_ = std::make_unique<MakehumanData>(MakehumanData::load(makehumanDir()));
-    topology_ = std::make_unique<TrackingTopology>(buildBodyTrackingTopology(*data_));
-    body_ = data_->mesh.vertices.topRows(data_->mesh.body_vertex_count);
-    ShapeParameters shape;
-    shape.macro.gender = 0.2;
-    shape.macro.weight = 0.75;
-    shape.macro.height = 0.65;
-    shape.macro.muscle = 0.6;
-    const ShapedBody shaped = shapeBody(*data_, shape);
-    posed_ = poseBody(*data_, shaped, data_->pose("run01")).topRows(data_->mesh.body_vertex_count);
-  }
-  static void TearDownTestSuite() {
-    data_.reset();
-    topology_.reset();
-  }
-
-  // Mean and max vertex distance (mm) of the round trip, translation removed.
-  static void roundTrip(const Vertices& tmpl, const Triangles& triangles, const Vertices& target,
-                        const std::string& name) {
-    const TriangleTemplate t(tmpl, triangles);
-    const PoissonRebuild poisson(t);
-    Maps A;
-    triangleMaps(t, target, A);
-    TriangleParameters rot, def;
-    decompose(A, rot, def);
-    composeMaps(rot, def, A);
-    Vertices out;
-    poisson.solve(A, out);
-    const Eigen::VectorXd d = (out - centred(target)).rowwise().norm();
-    const double mean_mm = 1e3 * d.mean(), max_mm = 1e3 * d.maxCoeff();
-    std::cout << "[ round trip ] " << name << ": " << tmpl.rows() << " vertices, "
-              << poisson.componentCount() << " component(s), " << poisson.solverName() << ": mean "
-              << mean_mm << " mm, max " << max_mm << " mm" << std::endl;
-    EXPECT_LT(mean_mm, 0.01) << name;
-    EXPECT_LT(max_mm, 0.01) << name;
-  }
-
-  static inline std::unique_ptr<MakehumanData> data_;
-  static inline std::unique_ptr<TrackingTopology> topology_;
-  static inline Vertices body_, posed_;
-};
-
-TEST_F(PoissonMakehuman, TrackingResolutionRoundTrip) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  roundTrip(topology_->select(body_), topology_->triangles, topology_->select(posed_),
-            "tracking, shaped + run01");
-}
-
-TEST_F(PoissonMakehuman, FullResolutionRoundTrip) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  roundTrip(body_, data_->mesh.body_triangles, posed_, "full, shaped + run01");
-}
-
-TEST_F(PoissonMakehuman, TemplateRebuildsItself) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  const Vertices tmpl = topology_->select(body_);
-  roundTrip(tmpl, topology_->triangles, tmpl, "tracking, template");
 }
 
 }  // namespace

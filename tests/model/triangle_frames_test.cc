@@ -1,7 +1,7 @@
 // Rotation kernels (model/rotation.h) and per-triangle maps (model/triangle_frames.h):
 // polar decomposition, log/exp of log-quaternions, the quaternion mean, the canonical
-// frames and the 3-parameter deformation, on random matrices, small synthetic meshes and
-// the MakeHuman tracking mesh.
+// frames and the 3-parameter deformation, on random matrices and small synthetic meshes
+// (on the MakeHuman tracking mesh: tests/synth/makehuman_tracking_test.cc).
 #include "model/triangle_frames.h"
 
 #include <gtest/gtest.h>
@@ -10,19 +10,13 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
-#include <memory>
 #include <random>
 #include <string>
 
-#include "body/body.h"
 #include "core/error.h"
-#include "body/makehuman.h"
-#include "body/paths.h"
 #include "tests/support/primitives.h"
 #include "model/rotation.h"
 #include "model/topology.h"
-#include "tests/support/test_data.h"
-#include "synth/makehuman_tracking.h"
 
 namespace embody {
 namespace {
@@ -431,60 +425,6 @@ TEST(TriangleFrames, OutputsKeepTheirStorage) {
   EXPECT_EQ(A.data(), a);
   EXPECT_EQ(rot.data(), r);
   EXPECT_EQ(def.data(), d);
-}
-
-// --- The MakeHuman tracking mesh, shaped and posed.
-
-class TriangleFramesMakehuman : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    if (!testing::haveMakehuman()) return;
-    data_ = std::make_unique<MakehumanData>(MakehumanData::load(makehumanDir()));
-    topology_ = std::make_unique<TrackingTopology>(buildBodyTrackingTopology(*data_));
-    const Vertices body = data_->mesh.vertices.topRows(data_->mesh.body_vertex_count);
-    template_ = topology_->select(body);
-    ShapeParameters shape;
-    shape.macro.gender = 0.9;
-    shape.macro.weight = 0.8;
-    shape.macro.height = 0.7;
-    const ShapedBody shaped = shapeBody(*data_, shape);
-    target_ = topology_->select(poseBody(*data_, shaped, data_->pose("run01")));
-  }
-  static void TearDownTestSuite() {
-    data_.reset();
-    topology_.reset();
-  }
-  static inline std::unique_ptr<MakehumanData> data_;
-  static inline std::unique_ptr<TrackingTopology> topology_;
-  static inline Vertices template_, target_;
-};
-
-TEST_F(TriangleFramesMakehuman, DecomposeComposeRoundTrip) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  const TriangleTemplate t(template_, topology_->triangles);
-  std::vector<Eigen::Matrix3d> A, back;
-  triangleMaps(t, target_, A);
-  TriangleParameters rot, def;
-  decompose(A, rot, def);
-  composeMaps(rot, def, back);
-  double worst = 0;
-  std::vector<double> area_ratio;
-  for (size_t k = 0; k < A.size(); ++k) {
-    worst = std::max(worst, (back[k] - A[k]).norm() / A[k].norm());
-    ASSERT_GT(A[k].determinant(), 0) << k;
-    area_ratio.push_back(def(k, 0) * def(k, 2) - def(k, 1) * def(k, 1));  // det S
-  }
-  EXPECT_LT(worst, 1e-12);
-  EXPECT_TRUE(rot.allFinite());
-  // det S is the triangle's area ratio: a heavier, taller body in a pose grows its skin
-  // by tens of percent in the median (1.39 here), not by factors.
-  std::sort(area_ratio.begin(), area_ratio.end());
-  const double median = area_ratio[area_ratio.size() / 2];
-  std::cout << "[ area ratio ] min " << area_ratio.front() << ", median " << median << ", max "
-            << area_ratio.back() << std::endl;
-  EXPECT_GT(median, 1.0);
-  EXPECT_LT(median, 2.0);
-  EXPECT_GT(area_ratio.front(), 0);
 }
 
 }  // namespace

@@ -282,12 +282,7 @@ TEST(MeasureGeometryTest, BadInputThrowsWithAClearMessage) {
 
 class MeasureBodyTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (testing::haveMakehuman() && !data_) {
-      data_ = std::make_unique<MakehumanData>(MakehumanData::load(makehumanDir()));
-    }
-  }
-  static const MakehumanData& data() { return *data_; }
+  static const MakehumanData& data() { return testing::makehuman(); }
 
   struct Body {
     std::string name;
@@ -324,10 +319,7 @@ class MeasureBodyTest : public ::testing::Test {
     ADD_FAILURE() << "no node " << name;
     return 0;
   }
-
-  static std::unique_ptr<MakehumanData> data_;
 };
-std::unique_ptr<MakehumanData> MeasureBodyTest::data_;
 
 // ---- Independent computations of the test ----
 

@@ -220,12 +220,12 @@ class BvhRetargetTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     if (!testing::haveMakehuman()) return;
-    data_ = std::make_unique<MakehumanData>(MakehumanData::load(makehumanDir()));
+    data_ = &testing::makehuman();
     body_ = std::make_unique<ShapedBody>(shapeBody(*data_, ShapeParameters{}));
   }
   static void TearDownTestSuite() {
     body_.reset();
-    data_.reset();
+    data_ = nullptr;
   }
   static const Skeleton& skeleton() { return data_->skeleton; }
   static int headNode(const std::string& bone) {
@@ -241,7 +241,7 @@ class BvhRetargetTest : public ::testing::Test {
   static Vertices posedJoints(const BodyPose& pose) {
     return poseJoints(skinningTransforms(skeleton(), body_->joint_rest, pose), body_->joint_rest);
   }
-  static inline std::unique_ptr<MakehumanData> data_;
+  static inline const MakehumanData* data_ = nullptr;
   static inline std::unique_ptr<ShapedBody> body_;
 };
 
