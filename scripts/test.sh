@@ -3,11 +3,23 @@
 # (the viewer tests open real GLFW windows). Extra arguments go to ctest.
 #   scripts/test.sh              the release build's tests
 #   scripts/test.sh --sanitize   the ASan+UBSan build's tests (EMBODY_SANITIZE=1 scripts/setup.sh)
+#   scripts/test.sh --fast       the inner loop: tests labelled fast (ctest -L fast), no
+#                                MakeHuman-heavy or model-training programs; combines
+#                                with --sanitize
 set -euo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build=${EMBODY_BUILD:-$repo/build}
-if [ "${1:-}" = --sanitize ]; then
-  shift
+sanitize=0
+ctest_args=()
+for arg in "$@"; do
+  case $arg in
+    --sanitize) sanitize=1 ;;
+    --fast) ctest_args+=(-L fast) ;;
+    *) ctest_args+=("$arg") ;;
+  esac
+done
+set -- ${ctest_args[@]+"${ctest_args[@]}"}
+if [ $sanitize = 1 ]; then
   build=$build-asan
   export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
   export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}

@@ -2,8 +2,8 @@
 // figures are consistent (the model beats the vertex-offset baseline, reconstruction is
 // better than transfer, counts match what was asked), bad inputs give clear errors, the
 // rigid rebuild lowers the error of exact deformation transfer, and the set-up's default
-// model meets the issue's accuracy targets on its held-out subjects (seen-pose transfer
-// on fewer poses than the evaluation's, guarded at what it reaches).
+// model meets the issue's accuracy targets on its held-out subjects, evaluated as
+// `embody eval model` does, and is no worse than the baseline in tests/baselines/.
 #include "synth/model_evaluation.h"
 
 #include <gtest/gtest.h>
@@ -11,6 +11,11 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <tuple>
+#include <vector>
 #include <nlohmann/json.hpp>
 
 #include "body/body.h"
@@ -73,7 +78,7 @@ TEST(ModelEvaluation, FiguresAreConsistent) {
                                &e.transfer_novel, &e.offset_transfer_seen, &e.offset_transfer_novel}) {
     EXPECT_TRUE(std::isfinite(st->mean_mm));
     EXPECT_GT(st->mean_mm, 0);
-    EXPECT_GE(st->p95_mm, st->mean_mm * 0.8);  // a tail, not a typo of the mean
+    EXPECT_GT(st->p95_mm, st->mean_mm);  // a tail, not a typo of the mean
   }
   // Four training subjects are few, but the model must still separate pose from shape.
   EXPECT_LT(e.transfer_seen.mean_mm, e.offset_transfer_seen.mean_mm);
@@ -187,50 +192,148 @@ TEST(ModelEvaluation, BadInputsAreRejected) {
   }
 }
 
-// The acceptance targets of the bilinear model (transfer on seen poses: see below), on
-// the model scripts/setup.sh caches (60 subjects, the last 10 held out), with fewer poses
-// than `embody eval model` uses.
+// The set-up's default model (60 subjects, the last 10 held out) evaluated as
+// `embody eval model` evaluates it (EvaluationOptions' defaults, the held-out CMU clip
+// when ../shared/data has it), once for the tests below; nullptr when there is none.
+const ModelEvaluation* defaultEvaluation() {
+  static const ModelEvaluation* evaluation = []() -> const ModelEvaluation* {
+    if (!testing::haveMakehuman() || !fs::exists(defaultModelPath()) ||
+        !fs::exists(defaultDatabasePath())) {
+      return nullptr;
+    }
+    const Database db = readDatabase(defaultDatabasePath());
+    const BilinearModel model = BilinearModel::load(defaultModelPath());
+    EvaluationOptions o;
+    o.synthesis_repeats = 20;  // timing only: the figures do not depend on it
+    if (!testing::sharedDataDir().empty()) o.mocap_dir = testing::sharedDataDir() / "mocap";
+    auto* e = new ModelEvaluation(evaluateModel(testing::makehuman(), db, model, o));
+    std::printf("default model: recon seen %.4f mm, transfer seen %.4f mm, recon novel %.4f mm, "
+                "transfer novel %.4f mm (offset %.4f); height %.4f / %.4f cm, weight %.4f / %.4f "
+                "kg (measured / regressed)\n",
+                e->reconstruction_seen.mean_mm, e->transfer_seen.mean_mm,
+                e->reconstruction_novel.mean_mm, e->transfer_novel.mean_mm,
+                e->offset_transfer_novel.mean_mm, e->measured_biometrics.height_cm,
+                e->regressed_biometrics.height_cm, e->measured_biometrics.weight_kg,
+                e->regressed_biometrics.weight_kg);
+    return e;
+  }();
+  return evaluation;
+}
+
+#define EMBODY_REQUIRE_DEFAULT_MODEL()                                                        \
+  do {                                                                                        \
+    EMBODY_REQUIRE_MAKEHUMAN();                                                               \
+    EMBODY_SKIP_UNDER_SANITIZER();                                                            \
+    if (!defaultEvaluation())                                                                 \
+      GTEST_SKIP() << "no default model in " << defaultModelPath().parent_path()              \
+                   << ": run scripts/setup.sh";                                               \
+  } while (0)
+
+// Whether the default database has CMU motion poses (named "<clip>@<frame>"): only a
+// set-up that found ../shared/data makes them.
+bool databaseHasMotion(const Database& db) {
+  return std::any_of(db.header.pose_names.begin(), db.header.pose_names.end(),
+                     [](const std::string& name) { return name.find('@') != std::string::npos; });
+}
+
+// The acceptance targets of the bilinear model (issue 3) on the default model's held-out
+// subjects: seen poses reconstruct below 5 mm and transfer below 8 mm, novel poses below
+// 15 mm both; height within 1 cm, weight within 1.5 kg, the better of the two ways. The
+// novel-pose targets are far above what the model reaches (4.0 and 8.5 mm): the baseline
+// test below guards those figures.
 TEST(ModelEvaluation, DefaultModelMeetsTheTargets) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  EMBODY_SKIP_UNDER_SANITIZER();
-  if (!fs::exists(defaultModelPath()) || !fs::exists(defaultDatabasePath())) {
-    GTEST_SKIP() << "no default model in " << defaultModelPath().parent_path() << ": run scripts/setup.sh";
-  }
-  const Database db = readDatabase(defaultDatabasePath());
-  const BilinearModel model = BilinearModel::load(defaultModelPath());
-  EvaluationOptions o;
-  o.seen_poses_per_subject = 6;
-  o.novel_clip_frames = 3;
-  o.novel_jitter_poses = 3;
-  o.synthesis_repeats = 20;
-  if (!testing::sharedDataDir().empty()) o.mocap_dir = testing::sharedDataDir() / "mocap";
-  const ModelEvaluation e = evaluateModel(testing::makehuman(), db, model, o);
-  std::printf("default model: recon seen %.1f mm, transfer seen %.1f mm, recon novel %.1f mm, "
-              "transfer novel %.1f mm (offset %.1f)\n",
-              e.reconstruction_seen.mean_mm, e.transfer_seen.mean_mm, e.reconstruction_novel.mean_mm,
-              e.transfer_novel.mean_mm, e.offset_transfer_novel.mean_mm);
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const ModelEvaluation& e = *defaultEvaluation();
   EXPECT_EQ(e.held_out.size(), 10u);
   EXPECT_LT(e.reconstruction_seen.mean_mm, 5.0);
-  // The issue asks for transfer below 8 mm on seen poses: `embody eval model` (16 seen
-  // poses per subject) measures 7.9 mm, the 6 evenly spaced poses here 8.4 mm. This
-  // guards it against regressions.
-  // Without ../shared/data the database has MakeHuman's 37 poses only, no CMU motion, and
-  // its extreme poses dominate: 9.4 mm here.
-  const bool with_motion = std::any_of(db.header.pose_names.begin(), db.header.pose_names.end(),
-                                       [](const std::string& name) { return name.find('@') != std::string::npos; });
-  EXPECT_LT(e.transfer_seen.mean_mm, with_motion ? 9.0 : 10.5);
+  // The target holds for the set-up's database with CMU motion (7.7 mm). Without
+  // ../shared/data the database has MakeHuman's 37 poses only, whose extreme poses
+  // dominate the seen set: `embody eval model` measured 8.4 mm there before the weighted
+  // pose PCA. That database is not the target's; its bound guards against gross errors.
+  const bool with_motion = databaseHasMotion(readDatabase(defaultDatabasePath()));
+  EXPECT_LT(e.transfer_seen.mean_mm, with_motion ? 8.0 : 9.0);
   EXPECT_LT(e.transfer_seen.mean_mm, 0.5 * e.offset_transfer_seen.mean_mm);
   EXPECT_LT(e.reconstruction_novel.mean_mm, 15.0);
   EXPECT_LT(e.transfer_novel.mean_mm, 15.0);
-  // Biometrics, the better of the two ways: height within 1 cm, weight within 1.5 kg.
+  EXPECT_LT(e.transfer_novel.mean_mm, 0.5 * e.offset_transfer_novel.mean_mm);
   const BiometricErrors& m = e.measured_biometrics;
   const BiometricErrors& r = e.regressed_biometrics;
   ASSERT_EQ(m.subjects, 10);
   ASSERT_EQ(r.subjects, 10) << "the default model has no measurement regressor";
-  std::printf("biometrics: measured height %.2f cm, weight %.2f kg; regressed height %.2f cm, weight %.2f kg\n",
-              m.height_cm, m.weight_kg, r.height_cm, r.weight_kg);
   EXPECT_LT(std::min(m.height_cm, r.height_cm), 1.0);
   EXPECT_LT(std::min(m.weight_kg, r.weight_kg), 1.5);
+}
+
+// The baseline: the last line of `embody eval model --json` on the set-up's default model
+// (tests/baselines/default_model_eval.json), and the configuration it was made in
+// (default_model_eval.config.json: the database's poses and subjects, whether the CMU
+// clip was there). Empty when the configuration here differs, with the difference.
+std::string readText(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) throw Error("cannot read " + file.string());
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+struct Baseline {
+  nlohmann::json eval;
+  std::string mismatch;
+};
+
+Baseline readBaseline(const ModelEvaluation& e) {
+  const fs::path dir = EMBODY_BASELINE_DIR;
+  Baseline b;
+  b.eval = nlohmann::json::parse(readText(dir / "default_model_eval.json"));
+  const nlohmann::json config =
+      nlohmann::json::parse(readText(dir / "default_model_eval.config.json"));
+  const Database db = readDatabase(defaultDatabasePath());
+  const nlohmann::json& held_out = b.eval.at("held_out");
+  std::vector<int> ids;
+  for (int i : e.held_out) ids.push_back(db.header.subjects[i].id);
+  const auto differs = [&](const std::string& what, const auto& here, const auto& there) {
+    if (b.mismatch.empty() && !(here == there)) {
+      b.mismatch = what + " differs (here " + nlohmann::json(here).dump() + ", baseline " +
+                   nlohmann::json(there).dump() + ")";
+    }
+  };
+  differs("the database's pose count", static_cast<int>(db.header.pose_names.size()),
+          config.at("database_poses").get<int>());
+  differs("the database's subject count", static_cast<int>(db.header.subjects.size()),
+          config.at("database_subjects").get<int>());
+  differs("motion capture in the database", databaseHasMotion(db),
+          config.at("database_has_motion").get<bool>());
+  differs("the held-out subjects", ids, held_out.at("subjects").get<std::vector<int>>());
+  differs("the novel poses", e.novel_poses,
+          held_out.at("novel_poses").get<std::vector<std::string>>());
+  return b;
+}
+
+// No figure of the default model worse than the baseline's by more than a small margin
+// (0.3 mm, 0.1 cm, 0.1 kg): the targets above leave room the model does not use.
+TEST(ModelEvaluation, DefaultModelHoldsItsBaseline) {
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const ModelEvaluation& e = *defaultEvaluation();
+  const Baseline b = readBaseline(e);
+  if (!b.mismatch.empty()) {
+    GTEST_SKIP() << "the baseline was made in another configuration: " << b.mismatch
+                 << " (tests/baselines/default_model_eval.config.json)";
+  }
+  const auto better = [](const BiometricErrors& m, const BiometricErrors& r, double BiometricErrors::*f) {
+    return std::min(m.*f, r.*f);
+  };
+  const std::vector<std::tuple<std::string, double, double>> figures = {
+      {"reconstruction_mm_seen", e.reconstruction_seen.mean_mm, 0.3},
+      {"transfer_mm_seen", e.transfer_seen.mean_mm, 0.3},
+      {"reconstruction_mm_novel", e.reconstruction_novel.mean_mm, 0.3},
+      {"transfer_mm_novel", e.transfer_novel.mean_mm, 0.3},
+      {"height_cm_mae",
+       better(e.measured_biometrics, e.regressed_biometrics, &BiometricErrors::height_cm), 0.1},
+      {"weight_kg_mae",
+       better(e.measured_biometrics, e.regressed_biometrics, &BiometricErrors::weight_kg), 0.1}};
+  for (const auto& [key, value, margin] : figures) {
+    const double baseline = b.eval.at(key).get<double>();
+    EXPECT_LE(value, baseline + margin) << key << ": baseline " << baseline;
+    std::printf("%s: %.4f (baseline %.4f)\n", key.c_str(), value, baseline);
+  }
 }
 
 }  // namespace
