@@ -22,15 +22,6 @@ namespace {
 
 double euler(const MeshQuality& q) { return q.vertex_count - q.edge_count + q.triangle_count; }
 
-// Fraction of triangles with an angle below `degrees`.
-double fractionBelow(const Vertices& v, const Triangles& t, double degrees) {
-  int n = 0;
-  for (int i = 0; i < t.rows(); ++i) {
-    n += triangleMinAngleDeg(v.row(t(i, 0)), v.row(t(i, 1)), v.row(t(i, 2))) < degrees;
-  }
-  return static_cast<double>(n) / t.rows();
-}
-
 // --- Mesh quality.
 
 TEST(MeshQualityTest, TriangleMeasures) {

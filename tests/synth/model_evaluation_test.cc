@@ -282,6 +282,10 @@ struct Baseline {
 Baseline readBaseline(const ModelEvaluation& e) {
   const fs::path dir = EMBODY_BASELINE_DIR;
   Baseline b;
+  if (!fs::exists(dir / "default_model_eval.json")) {
+    b.mismatch = "there is no tests/baselines/default_model_eval.json (tests/baselines/README.md)";
+    return b;
+  }
   b.eval = nlohmann::json::parse(readText(dir / "default_model_eval.json"));
   const nlohmann::json config =
       nlohmann::json::parse(readText(dir / "default_model_eval.config.json"));
@@ -314,8 +318,7 @@ TEST(ModelEvaluation, DefaultModelHoldsItsBaseline) {
   const ModelEvaluation& e = *defaultEvaluation();
   const Baseline b = readBaseline(e);
   if (!b.mismatch.empty()) {
-    GTEST_SKIP() << "the baseline was made in another configuration: " << b.mismatch
-                 << " (tests/baselines/default_model_eval.config.json)";
+    GTEST_SKIP() << "no baseline for this configuration: " << b.mismatch;
   }
   const auto better = [](const BiometricErrors& m, const BiometricErrors& r, double BiometricErrors::*f) {
     return std::min(m.*f, r.*f);
