@@ -15,6 +15,7 @@
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -53,6 +54,19 @@ double fractionBelow(const Vertices& v, const Triangles& t, double degrees) {
     n += triangleMinAngleDeg(v.row(t(i, 0)), v.row(t(i, 1)), v.row(t(i, 2))) < degrees;
   }
   return static_cast<double>(n) / t.rows();
+}
+
+void expectReadError(const std::string& bytes, const std::string& words = "") {
+  std::istringstream in(bytes);
+  try {
+    readTopology(in, "body.model");
+    ADD_FAILURE() << "no error for " << bytes.size() << " bytes";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("body.model"), std::string::npos) << e.what();
+    if (!words.empty()) {
+      EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
+    }
+  }
 }
 
 std::string errorOf(const std::function<void()>& call) {
@@ -132,7 +146,7 @@ class BodyTopologyTest : public ::testing::Test {
 
   static inline const MakehumanData* data_ = nullptr;
   static inline Vertices body_;
-  static inline std::unique_ptr<TrackingTopology> base_;
+  static inline std::unique_ptr<const TrackingTopology> base_;
   static inline const TrackingTopology* body_topology_ = nullptr;
 };
 
