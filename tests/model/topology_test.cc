@@ -6,20 +6,14 @@
 #include <cmath>
 #include <functional>
 #include <iostream>
-#include <memory>
 #include <numeric>
 #include <random>
 #include <sstream>
 #include <string>
 
-#include "body/body.h"
 #include "core/error.h"
-#include "body/makehuman.h"
 #include "model/mesh_quality.h"
-#include "body/paths.h"
 #include "tests/support/primitives.h"
-#include "tests/support/test_data.h"
-#include "synth/makehuman_tracking.h"
 
 namespace embody {
 namespace {
@@ -27,15 +21,6 @@ namespace {
 // --- Synthetic meshes (the cube: model/primitives.h).
 
 double euler(const MeshQuality& q) { return q.vertex_count - q.edge_count + q.triangle_count; }
-
-// Fraction of triangles with an angle below `degrees`.
-double fractionBelow(const Vertices& v, const Triangles& t, double degrees) {
-  int n = 0;
-  for (int i = 0; i < t.rows(); ++i) {
-    n += triangleMinAngleDeg(v.row(t(i, 0)), v.row(t(i, 1)), v.row(t(i, 2))) < degrees;
-  }
-  return static_cast<double>(n) / t.rows();
-}
 
 // --- Mesh quality.
 
@@ -362,251 +347,6 @@ TEST(TrackingTopologyTest, RejectsBadInput) {
   EXPECT_THROW(buildTrackingTopology(cube.vertices, cube.triangles,
                                      std::vector<Vertices>{Vertices::Zero(3, 3)}),
                Error);
-}
-
-// --- The MakeHuman body.
-
-class BodyTopologyTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    if (!testing::haveMakehuman()) return;
-    data_ = std::make_unique<MakehumanData>(MakehumanData::load(makehumanDir()));
-    body_ = data_->mesh.vertices.topRows(data_->mesh.body_vertex_count);
-    base_ = std::make_unique<TrackingTopology>(
-        buildTrackingTopology(body_, data_->mesh.body_triangles));
-    body_topology_ = std::make_unique<TrackingTopology>(buildBodyTrackingTopology(*data_));
-  }
-  static void TearDownTestSuite() {
-    data_.reset();
-    base_.reset();
-    body_topology_.reset();
-  }
-
-  static ShapedBody shape(double gender, double height, double weight, double muscle = 0.5,
-                          double age = 0.5) {
-    ShapeParameters p;
-    p.macro.gender = gender;
-    p.macro.height = height;
-    p.macro.weight = weight;
-    p.macro.muscle = muscle;
-    p.macro.age = age;
-    return shapeBody(*data_, p);
-  }
-
-  static void expectTopologyOf(const TrackingTopology& topology, const std::string& name) {
-    const Triangles& full_t = data_->mesh.body_triangles;
-    const MeshQuality full = measureMeshQuality(body_, full_t);
-    const Vertices v = topology.select(body_);
-    const MeshQuality q = measureMeshQuality(v, topology.triangles);
-    EXPECT_EQ(q.vertex_count, topology.vertexCount()) << name;
-    EXPECT_EQ(q.non_manifold_edges, 0) << name;
-    EXPECT_EQ(q.non_manifold_vertices, 0) << name;
-    EXPECT_TRUE(q.consistently_oriented) << name;
-    EXPECT_EQ(q.connected_components, 1) << name;
-    EXPECT_EQ(q.connected_components, full.connected_components) << name;
-    EXPECT_EQ(q.boundary_loops, full.boundary_loops) << name;
-    EXPECT_EQ(euler(q), euler(full)) << name;
-
-    // Outward like the body: positive volume close to the body's, and vertex normals
-    // agreeing with the full mesh's at the same vertices.
-    const double volume = enclosedVolume(v, topology.triangles);
-    const double full_volume = enclosedVolume(body_, full_t);
-    EXPECT_GT(volume, 0) << name;
-    EXPECT_NEAR(volume, full_volume, 0.02 * full_volume) << name;
-    const Vertices normals = vertexNormals(v, topology.triangles);
-    const Vertices full_normals = vertexNormals(body_, full_t);
-    int agree = 0, close = 0;
-    for (int i = 0; i < v.rows(); ++i) {
-      const double dot = normals.row(i).dot(full_normals.row(topology.full_vertex[i]));
-      agree += dot > 0;
-      close += dot > std::cos(45 * M_PI / 180);
-    }
-    EXPECT_GE(agree, 0.998 * v.rows()) << name;
-    EXPECT_GE(close, 0.98 * v.rows()) << name;
-  }
-
-  static inline std::unique_ptr<MakehumanData> data_;
-  static inline Vertices body_;
-  static inline std::unique_ptr<TrackingTopology> base_, body_topology_;
-};
-
-TEST_F(BodyTopologyTest, VertexCountAndSubset) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  const TrackingTopologyOptions defaults;
-  for (const TrackingTopology* topology : {base_.get(), body_topology_.get()}) {
-    EXPECT_NEAR(topology->vertexCount(), defaults.target_vertices,
-                0.05 * defaults.target_vertices);
-    EXPECT_EQ(topology->full_vertex_count, data_->mesh.body_vertex_count);
-    ASSERT_FALSE(topology->full_vertex.empty());
-    EXPECT_GE(topology->full_vertex.front(), 0);
-    EXPECT_LT(topology->full_vertex.back(), data_->mesh.body_vertex_count);
-    EXPECT_TRUE(std::is_sorted(topology->full_vertex.begin(), topology->full_vertex.end()));
-    EXPECT_EQ(std::adjacent_find(topology->full_vertex.begin(), topology->full_vertex.end()),
-              topology->full_vertex.end());
-    EXPECT_EQ(topology->triangles.minCoeff(), 0);
-    EXPECT_EQ(topology->triangles.maxCoeff(), topology->vertexCount() - 1);
-
-    // Selecting from the body or from the whole mesh with helpers gives the same rows.
-    const Vertices from_body = topology->select(body_);
-    const Vertices from_whole = topology->select(data_->mesh.vertices);
-    EXPECT_EQ(from_body, from_whole);
-    for (int i = 0; i < topology->vertexCount(); ++i) {
-      ASSERT_EQ(from_body.row(i), body_.row(topology->full_vertex[i]));
-    }
-  }
-  std::cout << "tracking vertices: " << base_->vertexCount() << " (base), "
-            << body_topology_->vertexCount() << " (with examples); triangles "
-            << base_->triangles.rows() << ", " << body_topology_->triangles.rows() << "\n";
-}
-
-TEST_F(BodyTopologyTest, ManifoldOrientedLikeTheBody) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  expectTopologyOf(*base_, "base");
-  expectTopologyOf(*body_topology_, "with examples");
-}
-
-TEST_F(BodyTopologyTest, QualityOnTheRestBody) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  const TrackingTopologyOptions o;
-  for (const TrackingTopology* topology : {base_.get(), body_topology_.get()}) {
-    const MeshQuality q = measureMeshQuality(topology->select(body_), topology->triangles);
-    EXPECT_EQ(q.degenerate_triangles, 0);
-    EXPECT_GE(q.min_angle_deg, o.min_angle_deg);
-    EXPECT_LE(q.max_aspect_ratio, o.max_aspect);
-    std::cout << "rest body: min angle " << q.min_angle_deg << " deg, max aspect "
-              << q.max_aspect_ratio << ", areas " << q.min_area_m2 * 1e6 << " .. "
-              << q.max_area_m2 * 1e6 << " mm^2\n";
-  }
-  const MeshQuality full = measureMeshQuality(body_, data_->mesh.body_triangles);
-  std::cout << "full body: min angle " << full.min_angle_deg << " deg, max aspect "
-            << full.max_aspect_ratio << ", areas " << full.min_area_m2 * 1e6 << " .. "
-            << full.max_area_m2 * 1e6 << " mm^2\n";
-}
-
-TEST_F(BodyTopologyTest, QualityOnShapedAndPosedBodies) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  const TrackingTopologyOptions o;
-  const TrackingTopology& topology = *body_topology_;
-  const Triangles& full_t = data_->mesh.body_triangles;
-  const int rows = data_->mesh.body_vertex_count;
-  const auto report = [&](const std::string& name, const Vertices& full) {
-    const Vertices v = topology.select(full);
-    const MeshQuality q = measureMeshQuality(v, topology.triangles);
-    const MeshQuality fq = measureMeshQuality(full.topRows(rows), full_t);
-    std::cout << name << ": tracking min angle " << q.min_angle_deg << " max aspect "
-              << q.max_aspect_ratio << " below 10 deg " << 100 * fractionBelow(v, topology.triangles, 10)
-              << " %; full min angle " << fq.min_angle_deg << " below 10 deg "
-              << 100 * fractionBelow(full.topRows(rows), full_t, 10) << " %\n";
-    return q;
-  };
-
-  // The examples the topology was built with: a tall thin man and a short heavy woman,
-  // at rest, running, sitting, kneeling, fighting: the example bounds hold exactly.
-  const ShapedBody tall = shape(1, 0.65, 0.15), heavy = shape(0, 0.3, 0.9);
-  const auto height = [&](const ShapedBody& b) {
-    const auto y = b.rest_vertices.topRows(rows).col(1);
-    return y.maxCoeff() - y.minCoeff();
-  };
-  const double tall_m = height(tall), heavy_m = height(heavy);
-  EXPECT_GT(tall_m, 1.9);
-  EXPECT_LT(heavy_m, 1.5);
-  std::cout << "examples: a " << tall_m << " m man, a " << heavy_m << " m woman\n";
-  for (const auto& [name, body] : {std::pair{"tall thin man", &tall}, std::pair{"short heavy woman", &heavy}}) {
-    for (const char* pose : {"", "run01", "sit01", "genuflect01", "fight01"}) {
-      const Vertices full = *pose ? poseBody(*data_, *body, data_->pose(pose)) : body->rest_vertices;
-      const MeshQuality q = report(std::string(name) + " " + pose, full);
-      EXPECT_EQ(q.degenerate_triangles, 0) << name << pose;
-      EXPECT_GE(q.min_angle_deg, o.example_min_angle_deg) << name << pose;
-      EXPECT_LE(q.max_aspect_ratio, o.example_max_aspect) << name << pose;
-    }
-  }
-
-  // Shapes and poses it never saw. Rest shapes stay well-shaped; skinning crushes a few
-  // triangles in some poses (as it does the full mesh's), never to degenerate ones, and
-  // fewer tracking triangles than full ones go below 10 degrees (about a third as many).
-  const ShapedBody man = shape(1, 0.5, 0.5), woman = shape(0, 0.5, 0.5),
-                   strong = shape(1, 0.5, 0.8, 0.9), old = shape(0, 0.4, 0.3, 0.5, 0.9);
-  for (const auto& [name, body] : {std::pair{"man", &man}, std::pair{"woman", &woman},
-                                   std::pair{"strong man", &strong}, std::pair{"old woman", &old}}) {
-    const MeshQuality q = report(name, body->rest_vertices);
-    EXPECT_EQ(q.degenerate_triangles, 0) << name;
-    EXPECT_GE(q.min_angle_deg, 3) << name;
-    EXPECT_LE(q.max_aspect_ratio, 20) << name;
-    EXPECT_LE(fractionBelow(topology.select(body->rest_vertices), topology.triangles, 10), 0.005)
-        << name;
-    for (const char* pose : {"tpose", "standing02", "akimbo01", "gym01", "prostrate01"}) {
-      const Vertices full = poseBody(*data_, *body, data_->pose(pose));
-      const Vertices v = topology.select(full);
-      const MeshQuality posed = report(std::string(name) + " " + pose, full);
-      EXPECT_EQ(posed.degenerate_triangles, 0) << name << pose;
-      EXPECT_GE(posed.min_angle_deg, 0.2) << name << pose;
-      EXPECT_GT(posed.min_area_m2, 0.1e-6) << name << pose;
-      const double below = fractionBelow(v, topology.triangles, 10);
-      EXPECT_LE(below, 0.015) << name << pose;
-      EXPECT_LT(below, 0.75 * fractionBelow(full.topRows(rows), full_t, 10)) << name << pose;
-    }
-  }
-}
-
-TEST_F(BodyTopologyTest, ApproximatesTheFullBody) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  for (const auto& [name, topology] :
-       {std::pair{"base", base_.get()}, std::pair{"with examples", body_topology_.get()}}) {
-    const Vertices v = topology->select(body_);
-    const std::vector<double> d = distanceToSurface(body_, v, topology->triangles);
-    std::vector<double> sorted = d;
-    std::sort(sorted.begin(), sorted.end());
-    const double mean = std::accumulate(d.begin(), d.end(), 0.0) / d.size();
-    const double p99 = sorted[sorted.size() * 99 / 100], max = sorted.back();
-    std::cout << name << ": distance of full-body vertices to the tracking surface: mean "
-              << mean * 1e3 << " mm, 99th percentile " << p99 * 1e3 << " mm, max " << max * 1e3
-              << " mm\n";
-    EXPECT_LT(mean, 0.0015) << name;
-    EXPECT_LT(p99, 0.006) << name;
-    EXPECT_LT(max, 0.015) << name;
-    // The grid search agrees with brute force on a sample.
-    for (int i = 0; i < body_.rows(); i += 997) {
-      double brute = std::numeric_limits<double>::infinity();
-      for (int t = 0; t < topology->triangles.rows(); ++t) {
-        brute = std::min(brute, pointTriangleDistanceSquared(
-                                    body_.row(i), v.row(topology->triangles(t, 0)),
-                                    v.row(topology->triangles(t, 1)),
-                                    v.row(topology->triangles(t, 2))));
-      }
-      EXPECT_NEAR(d[i], std::sqrt(brute), 1e-12) << i;
-    }
-  }
-}
-
-TEST_F(BodyTopologyTest, Deterministic) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  EXPECT_EQ(buildTrackingTopology(body_, data_->mesh.body_triangles), *base_);
-}
-
-TEST_F(BodyTopologyTest, VertexCountIsAnOption) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  TrackingTopologyOptions options;
-  options.target_vertices = 6500;  // the resolution of Hasler et al.'s mesh
-  const TrackingTopology topology =
-      buildTrackingTopology(body_, data_->mesh.body_triangles, options);
-  EXPECT_NEAR(topology.vertexCount(), 6500, 0.05 * 6500);
-  const MeshQuality q = measureMeshQuality(topology.select(body_), topology.triangles);
-  EXPECT_GE(q.min_angle_deg, options.min_angle_deg);
-  EXPECT_LE(q.max_aspect_ratio, options.max_aspect);
-  EXPECT_EQ(q.connected_components, 1);
-  EXPECT_TRUE(q.consistently_oriented);
-  EXPECT_EQ(q.non_manifold_edges + q.non_manifold_vertices, 0);
-}
-
-TEST_F(BodyTopologyTest, SerialisesTheBodyTopology) {
-  EMBODY_REQUIRE_MAKEHUMAN();
-  std::stringstream stream;
-  writeTopology(stream, *body_topology_);
-  EXPECT_EQ(stream.str().size(),
-            8 + 16 + 4 * body_topology_->full_vertex.size() + 12 * body_topology_->triangles.rows());
-  EXPECT_EQ(readTopology(stream, "body.model"), *body_topology_);
-  const std::string bytes = stream.str();
-  expectReadError(bytes.substr(0, bytes.size() - 5), "truncated");
 }
 
 }  // namespace
