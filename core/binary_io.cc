@@ -2,6 +2,7 @@
 
 #include <istream>
 #include <ostream>
+#include <string_view>
 
 #include "core/error.h"
 
@@ -10,7 +11,9 @@ namespace {
 
 void checkTag(const char* magic, uint32_t version, const FormatTag& tag, const std::string& what) {
   if (std::memcmp(magic, tag.magic, 8) != 0) {
-    throw Error(what + ": not an " + tag.name + " (magic is not " + std::string(tag.magic, 8) + ")");
+    const bool vowel = std::string_view("aeiouAEIOU").find(tag.name[0]) != std::string_view::npos;
+    throw Error(what + (vowel ? ": not an " : ": not a ") + tag.name + " (magic is not " +
+                std::string(tag.magic, 8) + ")");
   }
   if (version != tag.version) {
     throw Error(what + ": " + tag.name + " version " + std::to_string(version) +

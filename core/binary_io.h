@@ -66,7 +66,7 @@ class ByteReader {
   }
   std::string getBytes(size_t n, const char* field);
   // Reads the magic and version and checks them against `tag`: throws embody::Error
-  // "<what>: not an <name> (magic is not <magic>)" or "<what>: <name> version N, this
+  // "<what>: not a(n) <name> (magic is not <magic>)" or "<what>: <name> version N, this
   // build reads version M".
   void getTag(const FormatTag& tag);
   size_t pos() const { return pos_; }

@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "core/mesh_geometry.h"
+#include "core/union_find.h"
 
 namespace embody {
 namespace {
@@ -44,14 +45,14 @@ constexpr std::array<LandmarkField, 8> kLandmarkFields = {{
 class BelowPlane {
  public:
   BelowPlane(const Vertices& vertices, const Triangles& triangles, double y)
-      : vertices_(vertices), y_(y), parent_(vertices.rows()) {
-    std::iota(parent_.begin(), parent_.end(), 0);
+      : vertices_(vertices), y_(y), pieces_(static_cast<int>(vertices.rows())) {
     for (int t = 0; t < triangles.rows(); ++t) {
       for (int c = 0; c < 3; ++c) {
         const int a = triangles(t, c), b = triangles(t, (c + 1) % 3);
         const bool below_a = vertices(a, 1) < y, below_b = vertices(b, 1) < y;
         if (below_a && below_b) {
-          parent_[find(a)] = find(b);
+          // attach, not unite: the majority vote in piece(loop) breaks ties by label.
+          pieces_.attach(a, b);
         } else if (below_a != below_b) {
           // Where the plane crosses the edge, computed from the lower end as
           // horizontalSection does, and which piece that lower end is in.
@@ -105,25 +106,12 @@ class BelowPlane {
     Point2 point;
     int lower;
   };
-  int find(int v) {
-    while (parent_[v] != v) v = parent_[v] = parent_[parent_[v]];
-    return v;
-  }
+  int find(int v) { return pieces_.find(v); }
   const Vertices& vertices_;
   double y_;
-  std::vector<int> parent_;
+  UnionFind pieces_;
   std::vector<Crossing> crossings_;
 };
-
-double loopArea(const Loop& loop) {
-  double twice = 0;
-  for (size_t i = 0, n = loop.size(); i < n; ++i) {
-    const Point2& a = loop[i];
-    const Point2& b = loop[(i + 1) % n];
-    twice += a.x() * b.y() - b.x() * a.y();
-  }
-  return 0.5 * std::abs(twice);
-}
 
 struct TorsoSection {
   double perimeter = 0;
@@ -139,7 +127,7 @@ TorsoSection torsoSection(const Vertices& vertices, const Triangles& triangles,
   double best_area = -1;
   for (size_t i = 0; i < loops.size(); ++i) {
     if (torso < 0 || below.piece(loops[i]) != torso) continue;
-    const double area = loopArea(loops[i]);
+    const double area = std::abs(polygonSignedArea(loops[i]));
     if (area > best_area) {
       best = static_cast<int>(i);
       best_area = area;

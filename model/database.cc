@@ -5,6 +5,7 @@
 #include <cstring>
 #include <fstream>
 
+#include "core/binary_io.h"
 #include "core/error.h"
 
 namespace embody {
@@ -12,7 +13,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-constexpr char kMagic[8] = {'E', 'M', 'B', 'O', 'D', 'Y', 'D', 'B'};
+constexpr FormatTag kTag{"EMBODYDB", kDatabaseVersion, "embody database"};
 
 json parseOrEmpty(const std::string& text) {
   return text.empty() ? json::object() : json::parse(text);
@@ -58,16 +59,8 @@ void readExact(std::ifstream& in, void* data, size_t bytes, const fs::path& file
 }
 
 DatabaseHeader readHeader(std::ifstream& in, const fs::path& file) {
-  char magic[8];
-  readExact(in, magic, 8, file, "the magic");
-  if (std::memcmp(magic, kMagic, 8) != 0) throw Error(file.string() + ": not an embody database");
-  uint32_t version = 0, header_bytes = 0;
-  readExact(in, &version, 4, file, "the version");
-  if (version != kDatabaseVersion) {
-    throw Error(file.string() + ": database version " + std::to_string(version) +
-                ", this embody reads version " + std::to_string(kDatabaseVersion));
-  }
-  readExact(in, &header_bytes, 4, file, "the header size");
+  readTag(in, kTag, file.string());
+  const uint32_t header_bytes = readU32(in, file.string(), kTag.name, "the header size");
   std::string text(header_bytes, '\0');
   readExact(in, text.data(), header_bytes, file, "the header");
   json j;
@@ -142,11 +135,9 @@ DatabaseWriter::DatabaseWriter(const fs::path& file, const DatabaseHeader& heade
     throw Error("database " + file.string() + ": no topology");
   }
   const std::string text = headerJson(header).dump();
-  const uint32_t version = kDatabaseVersion, bytes = static_cast<uint32_t>(text.size());
-  impl_->out.write(kMagic, 8);
-  impl_->out.write(reinterpret_cast<const char*>(&version), 4);
-  impl_->out.write(reinterpret_cast<const char*>(&bytes), 4);
-  impl_->out.write(text.data(), bytes);
+  writeTag(impl_->out, kTag);
+  writeU32(impl_->out, static_cast<uint32_t>(text.size()));
+  impl_->out.write(text.data(), static_cast<std::streamsize>(text.size()));
   const Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor> triangles = header.triangles;
   impl_->out.write(reinterpret_cast<const char*>(triangles.data()),
                    sizeof(int) * triangles.size());

@@ -10,28 +10,12 @@
 #include <numeric>
 
 #include "core/error.h"
+#include "core/union_find.h"
 
 namespace embody {
 namespace {
 
 constexpr double kDegenerateAreaRatio = 1e-6;
-
-struct UnionFind {
-  explicit UnionFind(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
-  int find(int x) {
-    while (parent[x] != x) {
-      parent[x] = parent[parent[x]];
-      x = parent[x];
-    }
-    return x;
-  }
-  void unite(int a, int b) {
-    a = find(a);
-    b = find(b);
-    if (a != b) parent[std::max(a, b)] = std::min(a, b);
-  }
-  std::vector<int> parent;
-};
 
 void checkIndices(const Vertices& vertices, const Triangles& triangles, const char* what) {
   if (triangles.size() == 0) return;

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "core/error.h"
+#include "core/union_find.h"
 
 #ifdef EMBODY_HAVE_CHOLMOD
 #include <cholmod.h>
@@ -20,14 +21,6 @@ namespace {
 using SparseMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
 using Matrix32 = Eigen::Matrix<double, 3, 2>;
 using ColMatrixX3 = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::ColMajor>;
-
-int findRoot(std::vector<int>& parent, int x) {
-  while (parent[x] != x) {
-    parent[x] = parent[parent[x]];
-    x = parent[x];
-  }
-  return x;
-}
 
 }  // namespace
 
@@ -81,6 +74,17 @@ struct PoissonRebuild::Impl {
   Impl(const Impl&) = delete;
   Impl& operator=(const Impl&) = delete;
 
+  // Steps of the constructor, in order.
+  void setGradientOperators(const TriangleTemplate& tmpl, const PoissonOptions& options);
+  // Fills component, component_size and n; returns each vertex's unknown before any
+  // reordering (-1 for the pinned vertices).
+  std::vector<int> findComponents();
+  void setComponentOffsets(const TriangleTemplate& tmpl);
+  SparseMatrix reducedLaplacian(const std::vector<int>& reduced) const;
+  void chooseSolver(const PoissonOptions& options);
+  void factorEigen(const SparseMatrix& L, const std::vector<int>& reduced);
+  void factorCholmod(const SparseMatrix& L);
+
   // Right-hand side of the maps into b (n x 3, column-major, stride n).
   void assemble(const std::vector<Eigen::Matrix3d>& A, double* b) const;
   void checkMaps(const std::vector<Eigen::Matrix3d>& A) const {
@@ -93,7 +97,25 @@ struct PoissonRebuild::Impl {
 
 PoissonRebuild::Impl::Impl(const TriangleTemplate& tmpl, const PoissonOptions& options)
     : V(tmpl.vertexCount()), F(tmpl.triangleCount()), triangles(tmpl.triangles) {
-  // Per-triangle gradient operators.
+  setGradientOperators(tmpl, options);
+  // Connected components (union-find over triangle corners); vertices of no triangle
+  // are components of their own. One pinned vertex per component: its lowest index.
+  const std::vector<int> reduced = findComponents();
+  setComponentOffsets(tmpl);
+  // L on the unknowns (pinned rows and columns dropped: pinned vertices sit at 0).
+  const SparseMatrix L = reducedLaplacian(reduced);
+  chooseSolver(options);
+  unknown = reduced;
+  if (solver == PoissonOptions::Solver::kEigen) {
+    factorEigen(L, reduced);
+  } else {
+    factorCholmod(L);
+  }
+}
+
+// Per-triangle gradient operators, and the triangle weights (checked) times the areas.
+void PoissonRebuild::Impl::setGradientOperators(const TriangleTemplate& tmpl,
+                                                const PoissonOptions& options) {
   W.resize(F);
   area_W.resize(F);
   area = tmpl.area;
@@ -117,23 +139,19 @@ PoissonRebuild::Impl::Impl(const TriangleTemplate& tmpl, const PoissonOptions& o
     W[k] = G * tmpl.frame_inverse[k].topLeftCorner<2, 2>();
     area_W[k] = area[k] * W[k];
   }
+}
 
-  // Connected components (union-find over triangle corners); vertices of no triangle
-  // are components of their own. One pinned vertex per component: its lowest index.
-  std::vector<int> parent(V);
-  std::iota(parent.begin(), parent.end(), 0);
+std::vector<int> PoissonRebuild::Impl::findComponents() {
+  UnionFind sets(V);  // each set's representative is its lowest vertex
   for (int k = 0; k < F; ++k) {
-    for (int c = 1; c < 3; ++c) {
-      int a = findRoot(parent, triangles(k, 0)), b = findRoot(parent, triangles(k, c));
-      if (a != b) parent[std::max(a, b)] = std::min(a, b);
-    }
+    for (int c = 1; c < 3; ++c) sets.unite(triangles(k, 0), triangles(k, c));
   }
   component.assign(V, -1);
   std::vector<int> root_component(V, -1);
   std::vector<int> reduced(V, -1);
   n = 0;
   for (int v = 0; v < V; ++v) {
-    const int r = findRoot(parent, v);
+    const int r = sets.find(v);
     if (root_component[r] < 0) {  // v is the lowest vertex of a new component: pinned
       root_component[r] = static_cast<int>(component_size.size());
       component_size.push_back(0);
@@ -143,6 +161,10 @@ PoissonRebuild::Impl::Impl(const TriangleTemplate& tmpl, const PoissonOptions& o
     component[v] = root_component[r];
     ++component_size[component[v]];
   }
+  return reduced;
+}
+
+void PoissonRebuild::Impl::setComponentOffsets(const TriangleTemplate& tmpl) {
   const int C = static_cast<int>(component_size.size());
   component_sum.assign(C, Eigen::Vector3d::Zero());
   // Where each component's centroid goes: its template centroid relative to the
@@ -154,8 +176,9 @@ PoissonRebuild::Impl::Impl(const TriangleTemplate& tmpl, const PoissonOptions& o
     for (int c = 0; c < C; ++c)
       component_offset[c] = component_offset[c] / component_size[c] - mean;
   }
+}
 
-  // L on the unknowns (pinned rows and columns dropped: pinned vertices sit at 0).
+SparseMatrix PoissonRebuild::Impl::reducedLaplacian(const std::vector<int>& reduced) const {
   std::vector<Eigen::Triplet<double>> entries;
   entries.reserve(static_cast<size_t>(F) * 9);
   for (int k = 0; k < F; ++k) {
@@ -172,36 +195,41 @@ PoissonRebuild::Impl::Impl(const TriangleTemplate& tmpl, const PoissonOptions& o
   SparseMatrix L(n, n);
   L.setFromTriplets(entries.begin(), entries.end());
   L.makeCompressed();
+  return L;
+}
 
+void PoissonRebuild::Impl::chooseSolver(const PoissonOptions& options) {
   solver = options.solver;
   if (solver == PoissonOptions::Solver::kAuto) solver = PoissonOptions::Solver::kCholmodSimplicial;
 #ifndef EMBODY_HAVE_CHOLMOD
   solver = PoissonOptions::Solver::kEigen;
 #endif
   if (n == 0) solver = PoissonOptions::Solver::kEigen;  // nothing to factor
+}
 
-  unknown = reduced;
-  if (solver == PoissonOptions::Solver::kEigen) {
-    // Fill-reducing ordering applied up front, so the solve needs no permutation (Eigen's
-    // in-place permutation allocates): unknown r becomes row q[r].
-    Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> pinv;
-    Eigen::AMDOrdering<int> amd;
-    amd(L, pinv);
-    const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p = pinv.inverse();
-    SparseMatrix Lp(n, n);
-    Lp = L.twistedBy(p);  // Lp(p[i], p[j]) = L(i, j)
-    for (int v = 0; v < V; ++v) {
-      if (reduced[v] >= 0) unknown[v] = p.indices()[reduced[v]];
-    }
-    if (n > 0) eigen_llt.compute(Lp);
-    if (n > 0 && eigen_llt.info() != Eigen::Success) {
-      throw Error(
-          "PoissonRebuild: the Laplacian of the template is not positive definite "
-          "(Eigen SimplicialLLT failed)");
-    }
-    eigen_x.resize(n, 3);
-    return;
+void PoissonRebuild::Impl::factorEigen(const SparseMatrix& L, const std::vector<int>& reduced) {
+  // Fill-reducing ordering applied up front, so the solve needs no permutation (Eigen's
+  // in-place permutation allocates): unknown r becomes row q[r].
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> pinv;
+  Eigen::AMDOrdering<int> amd;
+  amd(L, pinv);
+  const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p = pinv.inverse();
+  SparseMatrix Lp(n, n);
+  Lp = L.twistedBy(p);  // Lp(p[i], p[j]) = L(i, j)
+  for (int v = 0; v < V; ++v) {
+    if (reduced[v] >= 0) unknown[v] = p.indices()[reduced[v]];
   }
+  if (n > 0) eigen_llt.compute(Lp);
+  if (n > 0 && eigen_llt.info() != Eigen::Success) {
+    throw Error(
+        "PoissonRebuild: the Laplacian of the template is not positive definite "
+        "(Eigen SimplicialLLT failed)");
+  }
+  eigen_x.resize(n, 3);
+}
+
+// CHOLMOD's factor of L, and the right-hand side, solution and workspace allocated once.
+void PoissonRebuild::Impl::factorCholmod([[maybe_unused]] const SparseMatrix& L) {
 #ifdef EMBODY_HAVE_CHOLMOD
   cholmod_common& common = cm.common;
   cholmod_start(&common);

@@ -14,7 +14,9 @@
 #include <ostream>
 #include <tuple>
 
+#include "core/binary_io.h"
 #include "core/error.h"
+#include "core/union_find.h"
 #include "model/mesh_quality.h"
 
 namespace embody {
@@ -786,21 +788,14 @@ std::vector<Tri> dropPinchedParts(const Vertices& vertices, const std::vector<Tr
     }
   }
   std::sort(uses.begin(), uses.end());
-  std::vector<int> parent(n);
-  std::iota(parent.begin(), parent.end(), 0);
-  const auto find = [&](int x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  };
+  UnionFind parts_of(n);  // each part's representative is its lowest triangle
   for (size_t s = 0; s < uses.size();) {
     size_t e = s;
     while (e < uses.size() && uses[e][0] == uses[s][0] && uses[e][1] == uses[s][1]) ++e;
-    if (e - s == 2) {
-      const int a = find(uses[s][2]), b = find(uses[s + 1][2]);
-      if (a != b) parent[std::max(a, b)] = std::min(a, b);
-    }
+    if (e - s == 2) parts_of.unite(uses[s][2], uses[s + 1][2]);
     s = e;
   }
+  const auto find = [&](int t) { return parts_of.find(t); };
   std::vector<double> area(n, 0);
   for (int t = 0; t < n; ++t) {
     const Eigen::Vector3d a = vertices.row(tris[t][0]), b = vertices.row(tris[t][1]),
@@ -850,22 +845,10 @@ std::vector<Tri> simplify(const Vertices& vertices, const std::vector<float>& po
 }
 
 // --- Little-endian serialisation.
-constexpr char kMagic[8] = {'E', 'M', 'B', 'D', 'T', 'O', 'P', 'O'};
-constexpr uint32_t kVersion = 1;
-
-void putU32(std::ostream& out, uint32_t v) {
-  const char bytes[4] = {static_cast<char>(v & 0xff), static_cast<char>((v >> 8) & 0xff),
-                         static_cast<char>((v >> 16) & 0xff), static_cast<char>((v >> 24) & 0xff)};
-  out.write(bytes, 4);
-}
+constexpr FormatTag kTag{"EMBDTOPO", 1, "tracking topology"};
 
 uint32_t getU32(std::istream& in, const std::string& what, const char* field) {
-  unsigned char bytes[4];
-  if (!in.read(reinterpret_cast<char*>(bytes), 4)) {
-    throw Error(what + ": truncated tracking topology (reading " + field + ")");
-  }
-  return static_cast<uint32_t>(bytes[0]) | (static_cast<uint32_t>(bytes[1]) << 8) |
-         (static_cast<uint32_t>(bytes[2]) << 16) | (static_cast<uint32_t>(bytes[3]) << 24);
+  return readU32(in, what, kTag.name, field);
 }
 
 int getCount(std::istream& in, const std::string& what, const char* field, int limit) {
@@ -1027,29 +1010,19 @@ TrackingTopology buildTrackingTopology(const Vertices& body_vertices,
 }
 
 void writeTopology(std::ostream& out, const TrackingTopology& topology) {
-  out.write(kMagic, sizeof(kMagic));
-  putU32(out, kVersion);
-  putU32(out, static_cast<uint32_t>(topology.full_vertex_count));
-  putU32(out, static_cast<uint32_t>(topology.full_vertex.size()));
-  putU32(out, static_cast<uint32_t>(topology.triangles.rows()));
-  for (const int v : topology.full_vertex) putU32(out, static_cast<uint32_t>(v));
+  writeTag(out, kTag);
+  writeU32(out, static_cast<uint32_t>(topology.full_vertex_count));
+  writeU32(out, static_cast<uint32_t>(topology.full_vertex.size()));
+  writeU32(out, static_cast<uint32_t>(topology.triangles.rows()));
+  for (const int v : topology.full_vertex) writeU32(out, static_cast<uint32_t>(v));
   for (int t = 0; t < topology.triangles.rows(); ++t) {
-    for (int k = 0; k < 3; ++k) putU32(out, static_cast<uint32_t>(topology.triangles(t, k)));
+    for (int k = 0; k < 3; ++k) writeU32(out, static_cast<uint32_t>(topology.triangles(t, k)));
   }
   if (!out) throw Error("writeTopology: write failed");
 }
 
 TrackingTopology readTopology(std::istream& in, const std::string& what) {
-  char magic[sizeof(kMagic)];
-  if (!in.read(magic, sizeof(magic))) throw Error(what + ": truncated tracking topology (magic)");
-  if (std::memcmp(magic, kMagic, sizeof(kMagic)) != 0) {
-    throw Error(what + ": not a tracking topology (bad magic)");
-  }
-  const uint32_t version = getU32(in, what, "version");
-  if (version != kVersion) {
-    throw Error(what + ": tracking topology version " + std::to_string(version) +
-                ", this build reads version " + std::to_string(kVersion));
-  }
+  readTag(in, kTag, what);
   constexpr int kLimit = 1 << 26;
   TrackingTopology topology;
   topology.full_vertex_count = getCount(in, what, "full vertex count", kLimit);
