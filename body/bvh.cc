@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <numbers>
 #include <sstream>
 #include <string_view>
@@ -541,11 +542,27 @@ Eigen::Quaterniond yawAlignment(const Eigen::Vector3d& from, const Eigen::Vector
   return Eigen::Quaterniond(Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitY()));
 }
 
-}  // namespace
+// What the steps of BvhRetargeter's constructor share: its inputs, the BVH rest pose, and
+// the map between the clip's joints and the skeleton's bones.
+struct RetargetInput {
+  const BvhClip& clip;
+  const Skeleton& skeleton;
+  const Vertices& joint_rest;
+  const Eigen::Matrix3d& axes;  // bvh_to_makehuman
+  BvhPose rest;
+  std::map<std::string, int> node_index;
+  std::vector<const TableEntry*> entry_of_joint;  // per joint: its table entry, or null
+  std::vector<int> joint_of_bone;                 // per bone: the joint mapped onto it, or -1
 
-BvhRetargeter::BvhRetargeter(const BvhClip& clip, const Skeleton& skeleton,
-                             const Vertices& joint_rest, const RetargetOptions& options)
-    : clip_(clip), axes_(options.bvh_to_makehuman), joint_rest_(joint_rest) {
+  Eigen::Vector3d mhRest(int node) const { return joint_rest.row(node).transpose(); }
+  int mappedJoint(const std::string& bone) const {
+    const int b = skeleton.findBone(bone);
+    return b >= 0 ? joint_of_bone[b] : -1;
+  }
+};
+
+void checkRetargetInputs(const BvhClip& clip, const Skeleton& skeleton,
+                         const Vertices& joint_rest, const Eigen::Matrix3d& axes) {
   const std::string& source = clip.source;
   if (clip.joints.empty()) throw Error(source + ": the BVH clip has no joints");
   if (clip.frameCount() == 0) throw Error(source + ": the BVH clip has no frames");
@@ -554,21 +571,14 @@ BvhRetargeter::BvhRetargeter(const BvhClip& clip, const Skeleton& skeleton,
                 std::to_string(joint_rest.rows()) + " rows, the skeleton " +
                 std::to_string(skeleton.nodes.size()) + " nodes");
   }
-  if ((axes_ * axes_.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-6 ||
-      axes_.determinant() < 0) {
+  if ((axes * axes.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-6 ||
+      axes.determinant() < 0) {
     throw Error("BVH retarget of " + source + ": bvh_to_makehuman is not a rotation");
   }
-  bone_count_ = static_cast<int>(skeleton.bones.size());
-  node_parent_.resize(skeleton.nodes.size());
-  node_bone_.resize(skeleton.nodes.size());
-  std::map<std::string, int> node_index;
-  for (size_t n = 0; n < skeleton.nodes.size(); ++n) {
-    node_parent_[n] = skeleton.nodes[n].parent;
-    node_bone_[n] = skeleton.nodes[n].bone;
-    node_index[skeleton.nodes[n].name] = static_cast<int>(n);
-  }
+}
 
-  // The naming scheme: the table knowing most of the clip's joints.
+// The naming scheme: the table knowing most of the clip's joints, or null.
+const Table* namingScheme(const BvhClip& clip) {
   const Table* table = nullptr;
   int best = 0;
   for (const Table& t : builtinTables()) {
@@ -579,41 +589,45 @@ BvhRetargeter::BvhRetargeter(const BvhClip& clip, const Skeleton& skeleton,
       table = &t;
     }
   }
-  scheme_ = table ? table->scheme : "custom";
+  return table;
+}
 
-  // Joint -> bone.
-  const int joint_count = static_cast<int>(clip.joints.size());
-  std::vector<const TableEntry*> entry_of_joint(joint_count, nullptr);
-  std::vector<int> joint_of_bone(bone_count_, -1);
+// Joint -> bone, through options.extra_joint_map first, then the table. Throws on a joint
+// mapped to no bone or to one already taken, and on unknown joints unless ignored.
+void mapJoints(RetargetInput& in, const Table* table, const RetargetOptions& options,
+               const std::string& scheme) {
+  const int joint_count = static_cast<int>(in.clip.joints.size());
+  in.entry_of_joint.assign(joint_count, nullptr);
+  in.joint_of_bone.assign(in.skeleton.bones.size(), -1);
   std::vector<std::string> unknown;
   for (int j = 0; j < joint_count; ++j) {
-    const std::string& name = clip.joints[j].name;
+    const std::string& name = in.clip.joints[j].name;
     std::string bone_name;
     if (const auto it = options.extra_joint_map.find(name); it != options.extra_joint_map.end()) {
       bone_name = it->second;
     } else if (const TableEntry* entry = table ? table->find(name) : nullptr) {
-      entry_of_joint[j] = entry;
+      in.entry_of_joint[j] = entry;
       bone_name = entry->bone;
     } else {
       unknown.push_back(name);
       continue;
     }
     if (bone_name.empty()) continue;  // ignorable
-    const int b = skeleton.findBone(bone_name);
+    const int b = in.skeleton.findBone(bone_name);
     if (b < 0) {
-      throw Error(source + ": joint '" + name + "' is mapped to '" + bone_name +
+      throw Error(in.clip.source + ": joint '" + name + "' is mapped to '" + bone_name +
                   "', which is not a bone of the MakeHuman skeleton");
     }
-    if (joint_of_bone[b] >= 0) {
-      throw Error(source + ": joints '" + clip.joints[joint_of_bone[b]].name + "' and '" + name +
-                  "' are both mapped to MakeHuman bone '" + bone_name + "'");
+    if (in.joint_of_bone[b] >= 0) {
+      throw Error(in.clip.source + ": joints '" + in.clip.joints[in.joint_of_bone[b]].name +
+                  "' and '" + name + "' are both mapped to MakeHuman bone '" + bone_name + "'");
     }
-    joint_of_bone[b] = j;
+    in.joint_of_bone[b] = j;
   }
   if (!unknown.empty() && !options.ignore_unknown_joints) {
-    std::string message = source + ": joint '" + unknown.front() +
+    std::string message = in.clip.source + ": joint '" + unknown.front() +
                           "' is neither mapped to a MakeHuman bone nor ignorable (naming scheme " +
-                          scheme_ + ")";
+                          scheme + ")";
     if (unknown.size() > 1) {
       message += "; also unknown:";
       for (size_t i = 1; i < unknown.size(); ++i) message += " '" + unknown[i] + "'";
@@ -622,149 +636,221 @@ BvhRetargeter::BvhRetargeter(const BvhClip& clip, const Skeleton& skeleton,
                "or set ignore_unknown_joints";
     throw Error(message);
   }
+}
 
-  // Mappings in bone order (parents first), and each bone's nearest mapped ancestor.
-  mapping_of_bone_.assign(bone_count_, -1);
-  for (int b = 0; b < bone_count_; ++b) {
+// Root alignment: a rotation about the vertical taking the MakeHuman body's left-right
+// axis onto the BVH rest skeleton's (both rest upright).
+Eigen::Quaterniond restYaw(const RetargetInput& in) {
+  Eigen::Quaterniond yaw = Eigen::Quaterniond::Identity();
+  for (const char* pair : {"upperleg01", "upperarm01", "clavicle"}) {
+    const std::string left = std::string(pair) + ".L", right = std::string(pair) + ".R";
+    const int jl = in.mappedJoint(left), jr = in.mappedJoint(right);
+    if (jl < 0 || jr < 0) continue;
+    const Eigen::Vector3d bvh_lateral = in.axes * (in.rest.position[jl] - in.rest.position[jr]);
+    const Eigen::Vector3d mh_lateral =
+        in.mhRest(in.skeleton.bones[in.skeleton.findBone(left)].head_node) -
+        in.mhRest(in.skeleton.bones[in.skeleton.findBone(right)].head_node);
+    yaw = yawAlignment(mh_lateral, bvh_lateral);
+    break;
+  }
+  return yaw;
+}
+
+// Where mapping m's segments point: the nearest mapped MakeHuman descendant on the same
+// side whose joint descends from m's pairs the two segments' ends; else the table's
+// override, the end site or the only child joint, and the bone's tail.
+void pairSegmentEnds(const RetargetInput& in, const std::vector<BvhBoneMapping>& mappings,
+                     const std::vector<int>& mapped_ancestor, BvhBoneMapping& m) {
+  const TableEntry* entry = in.entry_of_joint[m.joint];
+  const std::string bone_side = side(in.skeleton.bones[m.bone].name);
+  // The nearest mapped MakeHuman descendant on the same side whose joint descends from
+  // this one pairs the two segments' ends.
+  const BvhBoneMapping* child = nullptr;
+  std::tuple<bool, int, int> child_key;
+  for (const BvhBoneMapping& c : mappings) {
+    if (mapped_ancestor[c.bone] != m.bone || !isDescendant(in.clip, c.joint, m.joint)) continue;
+    const std::tuple<bool, int, int> key{side(in.skeleton.bones[c.bone].name) != bone_side,
+                                         boneDepth(in.skeleton, c.bone), c.bone};
+    if (!child || key < child_key) {
+      child = &c;
+      child_key = key;
+    }
+  }
+  if (child) {
+    m.toward_joint = child->joint;
+    m.mh_toward_node = child->mh_from_node;
+  } else {
+    const int override_joint = entry && !entry->bvh_toward.empty()
+                                   ? in.clip.findJoint(entry->bvh_toward) : -1;
+    std::vector<int> children;
+    for (int j = 0; j < static_cast<int>(in.clip.joints.size()); ++j) {
+      if (in.clip.joints[j].parent == m.joint) children.push_back(j);
+    }
+    if (override_joint >= 0 && isDescendant(in.clip, override_joint, m.joint)) {
+      m.toward_joint = override_joint;
+    } else if (in.clip.joints[m.joint].has_end_site) {
+      m.toward_end_site = true;
+    } else if (children.size() == 1) {
+      m.toward_joint = children.front();
+    }
+    const auto node = entry && !entry->mh_toward.empty() ? in.node_index.find(entry->mh_toward)
+                                                         : in.node_index.end();
+    m.mh_toward_node =
+        node != in.node_index.end() ? node->second : in.skeleton.bones[m.bone].tail_node;
+  }
+}
+
+// Metres per BVH unit: the legs' length (hip -> knee -> ankle) ratio, or the rest hip
+// height's.
+double legScale(const RetargetInput& in, const std::vector<BvhBoneMapping>& mappings) {
+  double mh_length = 0, bvh_length = 0;
+  for (const char* s : {".L", ".R"}) {
+    const int hip = in.mappedJoint(std::string("upperleg01") + s);
+    const int knee = in.mappedJoint(std::string("lowerleg01") + s);
+    const int ankle = in.mappedJoint(std::string("foot") + s);
+    if (hip < 0 || knee < 0 || ankle < 0) continue;
+    bvh_length += (in.rest.position[knee] - in.rest.position[hip]).norm() +
+                  (in.rest.position[ankle] - in.rest.position[knee]).norm();
+    const auto head = [&](const std::string& bone) {
+      return in.mhRest(in.skeleton.bones[in.skeleton.findBone(bone)].head_node);
+    };
+    mh_length += (head(std::string("lowerleg01") + s) - head(std::string("upperleg01") + s)).norm() +
+                 (head(std::string("foot") + s) - head(std::string("lowerleg01") + s)).norm();
+  }
+  if (bvh_length <= 0) {  // no legs: the root's height over the rest skeleton's lowest point
+    double bvh_low = in.rest.position[0].y(), mh_low = in.joint_rest.col(1).minCoeff();
+    for (int j = 0; j < static_cast<int>(in.clip.joints.size()); ++j) {
+      bvh_low = std::min(
+          {bvh_low, (in.axes * in.rest.position[j]).y(), (in.axes * in.rest.end_site[j]).y()});
+    }
+    bvh_length = (in.axes * in.rest.position[0]).y() - bvh_low;
+    mh_length = in.mhRest(in.skeleton.bones[mappings.front().bone].head_node).y() - mh_low;
+  }
+  if (!(bvh_length > 0) || !(mh_length > 0)) {
+    throw Error(in.clip.source +
+                ": cannot work out the BVH's scale (no legs, no height); set "
+                "RetargetOptions::scale_to_metres");
+  }
+  return mh_length / bvh_length;
+}
+
+// The lowest point the clip's skeleton reaches (MakeHuman axes, BVH units), and the hip
+// centre at frame 0.
+std::pair<double, Eigen::Vector3d> clipFloorAndHipStart(const BvhClip& clip,
+                                                        const Eigen::Matrix3d& axes,
+                                                        const std::vector<int>& hips) {
+  double floor = std::numeric_limits<double>::infinity();
+  Eigen::Vector3d hip_start = Eigen::Vector3d::Zero();
+  for (int f = 0; f < clip.frameCount(); ++f) {
+    const BvhPose pose = clip.forwardKinematics(f);
+    for (int j = 0; j < static_cast<int>(clip.joints.size()); ++j) {
+      floor = std::min({floor, (axes * pose.position[j]).y(), (axes * pose.end_site[j]).y()});
+    }
+    if (f == 0) {
+      for (int j : hips) {
+        hip_start += axes * pose.position[j] / static_cast<double>(hips.size());
+      }
+    }
+  }
+  return {floor, hip_start};
+}
+
+// Mappings in bone order (parents first), and each bone's nearest mapped ancestor.
+void setMappings(const Skeleton& skeleton, const std::vector<int>& joint_of_bone,
+                 const std::string& source, std::vector<BvhBoneMapping>& mappings,
+                 std::vector<int>& mapping_of_bone, std::vector<int>& mapped_ancestor) {
+  const int bone_count = static_cast<int>(skeleton.bones.size());
+  mapping_of_bone.assign(bone_count, -1);
+  for (int b = 0; b < bone_count; ++b) {
     if (joint_of_bone[b] < 0) continue;
     BvhBoneMapping m;
     m.joint = joint_of_bone[b];
     m.bone = b;
     m.mh_from_node = skeleton.bones[b].head_node;
-    mapping_of_bone_[b] = static_cast<int>(mappings_.size());
-    mappings_.push_back(m);
+    mapping_of_bone[b] = static_cast<int>(mappings.size());
+    mappings.push_back(m);
   }
-  if (mappings_.empty()) throw Error(source + ": no joint maps onto the MakeHuman skeleton");
-  mapped_ancestor_.assign(bone_count_, -1);
-  for (int b = 0; b < bone_count_; ++b) {
+  if (mappings.empty()) throw Error(source + ": no joint maps onto the MakeHuman skeleton");
+  mapped_ancestor.assign(bone_count, -1);
+  for (int b = 0; b < bone_count; ++b) {
     int p = skeleton.bones[b].parent;
-    while (p >= 0 && mapping_of_bone_[p] < 0) p = skeleton.bones[p].parent;
-    mapped_ancestor_[b] = p;
+    while (p >= 0 && mapping_of_bone[p] < 0) p = skeleton.bones[p].parent;
+    mapped_ancestor[b] = p;
   }
+}
 
-  const BvhPose rest = clip.forwardKinematics(-1);
-  const auto mhRest = [&](int node) -> Eigen::Vector3d { return joint_rest.row(node).transpose(); };
-  const auto mappedJoint = [&](const char* bone) {
-    const int b = skeleton.findBone(bone);
-    return b >= 0 ? joint_of_bone[b] : -1;
-  };
-
-  // Root alignment: a rotation about the vertical taking the MakeHuman body's left-right
-  // axis onto the BVH rest skeleton's (both rest upright).
-  Eigen::Quaterniond yaw = Eigen::Quaterniond::Identity();
-  for (const char* pair : {"upperleg01", "upperarm01", "clavicle"}) {
-    const std::string left = std::string(pair) + ".L", right = std::string(pair) + ".R";
-    const int jl = mappedJoint(left.c_str()), jr = mappedJoint(right.c_str());
-    if (jl < 0 || jr < 0) continue;
-    const Eigen::Vector3d bvh_lateral = axes_ * (rest.position[jl] - rest.position[jr]);
-    const Eigen::Vector3d mh_lateral =
-        mhRest(skeleton.bones[skeleton.findBone(left)].head_node) -
-        mhRest(skeleton.bones[skeleton.findBone(right)].head_node);
-    yaw = yawAlignment(mh_lateral, bvh_lateral);
-    break;
-  }
-
-  // Segments and rest alignments.
+// The rest segments and each mapping's rest alignment C: first the mapped parent's
+// alignment (`yaw` at the root), then the least rotation taking the MakeHuman segment onto
+// the BVH's.
+std::vector<Eigen::Vector3d> alignRest(const RetargetInput& in, const Eigen::Quaterniond& yaw,
+                                       const std::vector<int>& mapping_of_bone,
+                                       const std::vector<int>& mapped_ancestor,
+                                       std::vector<BvhBoneMapping>& mappings) {
   double bvh_size = 1e-12;  // the rest skeleton's size, for telling zero-length segments
-  for (const auto& p : rest.position) bvh_size = std::max(bvh_size, (p - rest.position[0]).norm());
-  bvh_rest_segment_.assign(mappings_.size(), Eigen::Vector3d::Zero());
-  for (size_t i = 0; i < mappings_.size(); ++i) {
-    BvhBoneMapping& m = mappings_[i];
-    const TableEntry* entry = entry_of_joint[m.joint];
-    const std::string bone_side = side(skeleton.bones[m.bone].name);
-    // The nearest mapped MakeHuman descendant on the same side whose joint descends from
-    // this one pairs the two segments' ends.
-    const BvhBoneMapping* child = nullptr;
-    std::tuple<bool, int, int> child_key;
-    for (const BvhBoneMapping& c : mappings_) {
-      if (mapped_ancestor_[c.bone] != m.bone || !isDescendant(clip, c.joint, m.joint)) continue;
-      const std::tuple<bool, int, int> key{side(skeleton.bones[c.bone].name) != bone_side,
-                                           boneDepth(skeleton, c.bone), c.bone};
-      if (!child || key < child_key) {
-        child = &c;
-        child_key = key;
-      }
-    }
-    if (child) {
-      m.toward_joint = child->joint;
-      m.mh_toward_node = child->mh_from_node;
-    } else {
-      const int override_joint = entry && !entry->bvh_toward.empty()
-                                     ? clip.findJoint(entry->bvh_toward) : -1;
-      std::vector<int> children;
-      for (int j = 0; j < joint_count; ++j) {
-        if (clip.joints[j].parent == m.joint) children.push_back(j);
-      }
-      if (override_joint >= 0 && isDescendant(clip, override_joint, m.joint)) {
-        m.toward_joint = override_joint;
-      } else if (clip.joints[m.joint].has_end_site) {
-        m.toward_end_site = true;
-      } else if (children.size() == 1) {
-        m.toward_joint = children.front();
-      }
-      const auto node = entry && !entry->mh_toward.empty() ? node_index.find(entry->mh_toward)
-                                                           : node_index.end();
-      m.mh_toward_node = node != node_index.end() ? node->second : skeleton.bones[m.bone].tail_node;
-    }
+  for (const auto& p : in.rest.position) {
+    bvh_size = std::max(bvh_size, (p - in.rest.position[0]).norm());
+  }
+  std::vector<Eigen::Vector3d> rest_segment(mappings.size(), Eigen::Vector3d::Zero());
+  for (size_t i = 0; i < mappings.size(); ++i) {
+    BvhBoneMapping& m = mappings[i];
+    const TableEntry* entry = in.entry_of_joint[m.joint];
+    pairSegmentEnds(in, mappings, mapped_ancestor, m);
     const Eigen::Vector3d bvh_segment =
-        m.toward_end_site ? Eigen::Vector3d(rest.end_site[m.joint] - rest.position[m.joint])
-        : m.toward_joint >= 0 ? Eigen::Vector3d(rest.position[m.toward_joint] - rest.position[m.joint])
-                              : Eigen::Vector3d::Zero();
-    const Eigen::Vector3d mh_segment = mhRest(m.mh_toward_node) - mhRest(m.mh_from_node);
-    bvh_rest_segment_[i] = bvh_segment;
+        m.toward_end_site ? Eigen::Vector3d(in.rest.end_site[m.joint] - in.rest.position[m.joint])
+        : m.toward_joint >= 0
+            ? Eigen::Vector3d(in.rest.position[m.toward_joint] - in.rest.position[m.joint])
+            : Eigen::Vector3d::Zero();
+    const Eigen::Vector3d mh_segment = in.mhRest(m.mh_toward_node) - in.mhRest(m.mh_from_node);
+    rest_segment[i] = bvh_segment;
     const double bvh_length = bvh_segment.norm();
-    m.has_direction = !(entry && entry->no_direction) && skeleton.bones[m.bone].parent >= 0 &&
+    m.has_direction = !(entry && entry->no_direction) && in.skeleton.bones[m.bone].parent >= 0 &&
                       bvh_length > 1e-6 * bvh_size && mh_segment.norm() > 1e-6;
     // C: first the mapped parent's alignment, then the least rotation taking the
     // MakeHuman segment onto the BVH's. Bones without a direction keep their rest angle
     // to the mapped parent.
-    const int parent = mapped_ancestor_[m.bone];
-    const Eigen::Quaterniond base = parent >= 0 ? mappings_[mapping_of_bone_[parent]].rest_alignment
-                                                : yaw;
+    const int parent = mapped_ancestor[m.bone];
+    const Eigen::Quaterniond base =
+        parent >= 0 ? mappings[mapping_of_bone[parent]].rest_alignment : yaw;
     if (m.has_direction) {
       m.rest_alignment =
-          Eigen::Quaterniond::FromTwoVectors(base * mh_segment, axes_ * bvh_segment) * base;
+          Eigen::Quaterniond::FromTwoVectors(base * mh_segment, in.axes * bvh_segment) * base;
     } else {
       m.rest_alignment = base;
     }
     m.rest_alignment.normalize();
   }
+  return rest_segment;
+}
 
-  // Scale: the legs' length (hip -> knee -> ankle) ratio, or the rest hip height's.
-  scale_ = options.scale_to_metres;
-  if (!(scale_ >= 0)) throw Error(source + ": scale_to_metres must not be negative");
-  if (scale_ == 0) {
-    double mh_length = 0, bvh_length = 0;
-    for (const char* s : {".L", ".R"}) {
-      const int hip = mappedJoint((std::string("upperleg01") + s).c_str());
-      const int knee = mappedJoint((std::string("lowerleg01") + s).c_str());
-      const int ankle = mappedJoint((std::string("foot") + s).c_str());
-      if (hip < 0 || knee < 0 || ankle < 0) continue;
-      bvh_length += (rest.position[knee] - rest.position[hip]).norm() +
-                    (rest.position[ankle] - rest.position[knee]).norm();
-      const auto head = [&](const std::string& bone) {
-        return mhRest(skeleton.bones[skeleton.findBone(bone)].head_node);
-      };
-      mh_length += (head(std::string("lowerleg01") + s) - head(std::string("upperleg01") + s)).norm() +
-                   (head(std::string("foot") + s) - head(std::string("lowerleg01") + s)).norm();
-    }
-    if (bvh_length <= 0) {  // no legs: the root's height over the rest skeleton's lowest point
-      double bvh_low = rest.position[0].y(), mh_low = joint_rest.col(1).minCoeff();
-      for (int j = 0; j < joint_count; ++j) {
-        bvh_low = std::min({bvh_low, (axes_ * rest.position[j]).y(), (axes_ * rest.end_site[j]).y()});
-      }
-      bvh_length = (axes_ * rest.position[0]).y() - bvh_low;
-      mh_length = mhRest(skeleton.bones[mappings_.front().bone].head_node).y() - mh_low;
-    }
-    if (!(bvh_length > 0) || !(mh_length > 0)) {
-      throw Error(source + ": cannot work out the BVH's scale (no legs, no height); set "
-                           "RetargetOptions::scale_to_metres");
-    }
-    scale_ = mh_length / bvh_length;
+}  // namespace
+
+BvhRetargeter::BvhRetargeter(const BvhClip& clip, const Skeleton& skeleton,
+                             const Vertices& joint_rest, const RetargetOptions& options)
+    : clip_(clip), axes_(options.bvh_to_makehuman), joint_rest_(joint_rest) {
+  checkRetargetInputs(clip, skeleton, joint_rest, axes_);
+  RetargetInput in{clip, skeleton, joint_rest, axes_, {}, {}, {}, {}};
+  bone_count_ = static_cast<int>(skeleton.bones.size());
+  node_parent_.resize(skeleton.nodes.size());
+  node_bone_.resize(skeleton.nodes.size());
+  for (size_t n = 0; n < skeleton.nodes.size(); ++n) {
+    node_parent_[n] = skeleton.nodes[n].parent;
+    node_bone_[n] = skeleton.nodes[n].bone;
+    in.node_index[skeleton.nodes[n].name] = static_cast<int>(n);
   }
+  const Table* table = namingScheme(clip);
+  scheme_ = table ? table->scheme : "custom";
+  mapJoints(in, table, options, scheme_);
+  setMappings(skeleton, in.joint_of_bone, clip.source, mappings_, mapping_of_bone_,
+              mapped_ancestor_);
+  in.rest = clip.forwardKinematics(-1);
+  bvh_rest_segment_ = alignRest(in, restYaw(in), mapping_of_bone_, mapped_ancestor_, mappings_);
+
+  scale_ = options.scale_to_metres;
+  if (!(scale_ >= 0)) throw Error(clip.source + ": scale_to_metres must not be negative");
+  if (scale_ == 0) scale_ = legScale(in, mappings_);
 
   // Hip centres, the clip's floor and start.
-  const int left_hip = mappedJoint("upperleg01.L"), right_hip = mappedJoint("upperleg01.R");
+  const int left_hip = in.mappedJoint("upperleg01.L"), right_hip = in.mappedJoint("upperleg01.R");
   if (left_hip >= 0 && right_hip >= 0) {
     bvh_hips_ = {left_hip, right_hip};
     mh_hips_ = {skeleton.bones[skeleton.findBone("upperleg01.L")].head_node,
@@ -773,21 +859,9 @@ BvhRetargeter::BvhRetargeter(const BvhClip& clip, const Skeleton& skeleton,
     bvh_hips_ = {mappings_.front().joint};
     mh_hips_ = {mappings_.front().mh_from_node};
   }
-  for (int n : mh_hips_) mh_hip_rest_ += mhRest(n) / static_cast<double>(mh_hips_.size());
+  for (int n : mh_hips_) mh_hip_rest_ += in.mhRest(n) / static_cast<double>(mh_hips_.size());
   mh_floor_ = joint_rest.col(1).minCoeff();
-  bvh_floor_ = std::numeric_limits<double>::infinity();
-  for (int f = 0; f < clip.frameCount(); ++f) {
-    const BvhPose pose = clip.forwardKinematics(f);
-    for (int j = 0; j < joint_count; ++j) {
-      bvh_floor_ = std::min({bvh_floor_, (axes_ * pose.position[j]).y(),
-                             (axes_ * pose.end_site[j]).y()});
-    }
-    if (f == 0) {
-      for (int j : bvh_hips_) {
-        bvh_hip_start_ += axes_ * pose.position[j] / static_cast<double>(bvh_hips_.size());
-      }
-    }
-  }
+  std::tie(bvh_floor_, bvh_hip_start_) = clipFloorAndHipStart(clip, axes_, bvh_hips_);
 }
 
 BodyPose BvhRetargeter::pose(int frame) const {

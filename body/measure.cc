@@ -214,15 +214,13 @@ BodyMeasurements measureBody(const Vertices& body_vertices, const Triangles& bod
   // Chest at the nipples, moved down while the plane would cut through an armpit.
   const double nipples_y =
       0.5 * (body_vertices(kNippleVertexLeft, 1) + body_vertices(kNippleVertexRight, 1));
-  constexpr double kStepM = 0.005;
-  constexpr int kMaxSteps = 20;
-  Girth chest;
-  for (int step = 0; step <= kMaxSteps; ++step) {
-    m.chest_level_y_m = nipples_y - step * kStepM;
-    chest = torsoGirth(body_vertices, body_triangles, axes, m.chest_level_y_m, "nipples");
-    if (!chest.arm_joined) break;
-  }
-  m.chest_girth_m = chest.perimeter;
+  m.chest_girth_m =
+      lowerChestPlane(nipples_y,
+                      [&](double y) {
+                        return torsoGirth(body_vertices, body_triangles, axes, y, "nipples");
+                      },
+                      m.chest_level_y_m)
+          .perimeter;
 
   m.waist_level_y_m = body_vertices(kNavelVertex, 1);
   m.waist_girth_m =

@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 
+#include <cstdint>
 #include <vector>
 
 #include "core/mesh.h"
@@ -19,6 +20,18 @@ void checkTriangleIndices(const Vertices& vertices, const Triangles& triangles, 
 using Polygon2d = std::vector<Eigen::Vector2d>;
 // Signed area (shoelace), positive for counter-clockwise points.
 double polygonSignedArea(const Polygon2d& polygon);
+// Twice the signed area (shoelace) of a closed polyline of integer points with members x
+// and y (cv::Point, ...), exact in int64; positive for counter-clockwise points.
+template <typename IntPoint>
+int64_t twiceSignedAreaExact(const std::vector<IntPoint>& polygon) {
+  int64_t twice = 0;
+  for (size_t i = 0, n = polygon.size(); i < n; ++i) {
+    const IntPoint& a = polygon[i];
+    const IntPoint& b = polygon[(i + 1) % n];
+    twice += int64_t{a.x} * b.y - int64_t{b.x} * a.y;
+  }
+  return twice;
+}
 // Area centroid, or the mean of the points for a degenerate polygon.
 Eigen::Vector2d polygonCentroid(const Polygon2d& polygon);
 // Even-odd containment of a point.
@@ -71,5 +84,22 @@ double usedHeight(const Vertices& vertices, const Triangles& triangles);
 // tight around a section (it bridges concavities such as the cleavage or the small of the
 // back). 0 for fewer than two distinct points; twice the distance for two.
 double convexHullPerimeter(const std::vector<Eigen::Vector2d>& points);
+
+// The chest plane of both measurement paths: from the nipples' height down in 5 mm steps
+// (at most 20) while the section there still joins an arm to the torso (the plane runs
+// through an armpit). `section_at(y)` returns the section at height y, a type with a bool
+// `arm_joined`; returns the last section tried and its height in `level_y`.
+template <typename SectionAt>
+auto lowerChestPlane(double nipples_y, SectionAt&& section_at, double& level_y) {
+  constexpr double kStepM = 0.005;
+  constexpr int kMaxSteps = 20;
+  decltype(section_at(nipples_y)) section{};
+  for (int step = 0; step <= kMaxSteps; ++step) {
+    level_y = nipples_y - step * kStepM;
+    section = section_at(level_y);
+    if (!section.arm_joined) break;
+  }
+  return section;
+}
 
 }  // namespace embody

@@ -36,4 +36,17 @@ class Random {
   uint64_t state_;
 };
 
+// Uniform doubles from the top 53 bits of a 64-bit engine's next number, for code that
+// draws from std::mt19937_64 (whose numbers the standard fixes exactly) rather than Random:
+// model/pca.cc and model/parts.cc, whose streams are part of the learned models and so
+// stay as they are. (std::uniform_real_distribution's output is implementation-defined.)
+template <typename Engine>
+double uniform53(Engine& engine) {  // [0, 1)
+  return static_cast<double>(engine() >> 11) * 0x1p-53;
+}
+template <typename Engine>
+double uniform53Open(Engine& engine) {  // (0, 1): k + 1/2 of 2^53 equal steps
+  return (static_cast<double>(engine() >> 11) + 0.5) * 0x1p-53;
+}
+
 }  // namespace embody

@@ -293,15 +293,11 @@ BodyMeasurements measureTrackingBody(const Vertices& vertices, const Triangles& 
   const Triangles& ct = closed.triangles;
 
   // Chest at the nipples, moved down while the plane would run through an armpit.
-  constexpr double kStepM = 0.005;
-  constexpr int kMaxSteps = 20;
-  TorsoSection chest;
-  for (int step = 0; step <= kMaxSteps; ++step) {
-    m.chest_level_y_m = nipples_y - step * kStepM;
-    chest = torsoSection(cv, ct, landmarks, m.chest_level_y_m, "nipples");
-    if (!chest.arm_joined) break;
-  }
-  m.chest_girth_m = chest.perimeter;
+  m.chest_girth_m =
+      lowerChestPlane(nipples_y,
+                      [&](double y) { return torsoSection(cv, ct, landmarks, y, "nipples"); },
+                      m.chest_level_y_m)
+          .perimeter;
 
   m.waist_level_y_m = navel_y;
   m.waist_girth_m = torsoSection(cv, ct, landmarks, navel_y, "navel").perimeter;

@@ -8,12 +8,14 @@
 #include <unordered_map>
 
 #include "core/error.h"
+#include "core/random.h"
 
 namespace embody {
 namespace {
 
-// Uniform in [0, 1) from 53 bits: portable, unlike std::uniform_real_distribution.
-double uniform01(std::mt19937_64& gen) { return static_cast<double>(gen() >> 11) * 0x1p-53; }
+// Uniform in [0, 1) from 53 bits (core/random.h). std::mt19937_64, not Random: the parts'
+// stream is part of the learned model.
+double uniform01(std::mt19937_64& gen) { return uniform53(gen); }
 
 // Squared distances of every feature row to one centre.
 void distancesTo(const Eigen::MatrixXf& features, const Eigen::RowVectorXf& centre,

@@ -9,6 +9,7 @@
 #include <type_traits>
 
 #include "core/error.h"
+#include "core/random.h"
 
 namespace embody {
 namespace {
@@ -22,8 +23,8 @@ Eigen::MatrixXd orthonormalColumns(const Eigen::MatrixXd& Y) {
 // Standard normal numbers from a seeded generator, portable (no std distribution, whose
 // output is implementation-defined): Box-Muller on 53-bit uniforms.
 Eigen::MatrixXd gaussianMatrix(int rows, int cols, uint64_t seed) {
-  std::mt19937_64 gen(seed);
-  const auto uniform = [&] { return (static_cast<double>(gen() >> 11) + 0.5) * 0x1p-53; };
+  std::mt19937_64 gen(seed);  // not Random: the stream is part of the learned model
+  const auto uniform = [&] { return uniform53Open(gen); };
   Eigen::MatrixXd G(rows, cols);
   for (Eigen::Index i = 0; i < G.size(); i += 2) {
     const double r = std::sqrt(-2 * std::log(uniform())), t = 2 * M_PI * uniform();

@@ -49,10 +49,9 @@ struct PoissonOptions {
     kEigen,              // Eigen SimplicialLLT on an AMD-permuted matrix
   };
   // The CHOLMOD solvers fall back to kEigen when embody was built without CHOLMOD
-  // (PoissonRebuild::haveCholmod()); solverName() says which one runs. One solve of the
-  // 4000-vertex tracking mesh on one core (bench/poisson_bench.cc): simplicial 0.17 ms,
-  // Eigen 0.30 ms, supernodal 0.44 ms (these meshes' factors are too sparse for the
-  // supernodal BLAS kernels to pay off), hence the default.
+  // (PoissonRebuild::haveCholmod()); solverName() says which one runs. The default is
+  // the simplicial one: these meshes' factors are too sparse for the supernodal BLAS
+  // kernels to pay off (bench/poisson_bench.cc compares the three).
   Solver solver = Solver::kAuto;
   // Per-triangle multipliers w_k of the energy's area weights (empty: all 1), so that
   // E(X) = sum_k w_k area_k ||J_k(X) - A_k [I2; 0]||_F^2: where the maps disagree with

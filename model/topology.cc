@@ -258,12 +258,33 @@ class Repair {
 
   // Applies the change if the full vertices of its triangles stay near (class comment).
   bool apply(const Change& change) {
-    std::vector<int> ids, affected;
+    std::vector<int> affected;
     for (const auto& [t, corners] : change) {
-      ids.push_back(t);
       affected.insert(affected.end(), owned_[t].begin(), owned_[t].end());
     }
-    // Candidate owners: the new triangles and every unchanged one touching the change.
+    const std::vector<std::pair<int, double>> owners =
+        nearestOwners(affected, candidateOwners(change));
+    double before = 0, after = 0;
+    for (size_t i = 0; i < affected.size(); ++i) {
+      before = std::max(before, distance_[affected[i]]);
+      after = std::max(after, owners[i].second);
+    }
+    if (after > std::max(tolerance_, before)) return false;
+    replaceTriangles(change);
+    markDirty(change);
+    for (size_t i = 0; i < affected.size(); ++i) {
+      owner_[affected[i]] = owners[i].first;
+      distance_[affected[i]] = owners[i].second;
+      owned_[owners[i].first].push_back(affected[i]);
+    }
+    return true;
+  }
+
+  // The triangles that may own a full vertex after the change: its new triangles and
+  // every unchanged one touching it.
+  std::vector<std::pair<int, Tri>> candidateOwners(const Change& change) const {
+    std::vector<int> ids;
+    for (const auto& [t, corners] : change) ids.push_back(t);
     std::vector<std::pair<int, Tri>> candidates;
     for (const auto& [t, corners] : change) {
       if (corners != kDead) candidates.emplace_back(t, corners);
@@ -278,11 +299,16 @@ class Repair {
     for (const int t : ring) {
       if (std::find(ids.begin(), ids.end(), t) == ids.end()) candidates.emplace_back(t, tri_[t]);
     }
-    double before = 0, after = 0;
-    std::vector<std::pair<int, double>> owners(affected.size());
-    for (size_t i = 0; i < affected.size(); ++i) {
-      const int f = affected[i];
-      const Eigen::Vector3d q = pos(f);
+    return candidates;
+  }
+
+  // Each full vertex's nearest candidate triangle and its distance to it, metres.
+  std::vector<std::pair<int, double>> nearestOwners(
+      const std::vector<int>& full_vertices,
+      const std::vector<std::pair<int, Tri>>& candidates) const {
+    std::vector<std::pair<int, double>> owners(full_vertices.size());
+    for (size_t i = 0; i < full_vertices.size(); ++i) {
+      const Eigen::Vector3d q = pos(full_vertices[i]);
       double best = std::numeric_limits<double>::infinity();
       int best_t = -1;
       for (const auto& [t, c] : candidates) {
@@ -293,11 +319,12 @@ class Repair {
         }
       }
       owners[i] = {best_t, std::sqrt(best)};
-      before = std::max(before, distance_[f]);
-      after = std::max(after, owners[i].second);
     }
-    if (after > std::max(tolerance_, before)) return false;
+    return owners;
+  }
 
+  // The change's corners into the mesh: vertex stars, liveness and used vertices.
+  void replaceTriangles(const Change& change) {
     for (const auto& [t, corners] : change) {
       const Tri old = tri_[t];
       if (alive_[t]) {
@@ -316,6 +343,10 @@ class Repair {
         for (const int v : old) used_[v] = !vt_[v].empty();
       }
     }
+  }
+
+  // New scores for the changed triangles; flips, moves and collapses around them to retry.
+  void markDirty(const Change& change) {
     for (const auto& [t, corners] : change) {
       if (corners == kDead) continue;
       score_[t] = score(corners);
@@ -327,12 +358,6 @@ class Repair {
         }
       }
     }
-    for (size_t i = 0; i < affected.size(); ++i) {
-      owner_[affected[i]] = owners[i].first;
-      distance_[affected[i]] = owners[i].second;
-      owned_[owners[i].first].push_back(affected[i]);
-    }
-    return true;
   }
 
   // A dead triangle to fill by a change.
@@ -860,6 +885,65 @@ int getCount(std::istream& in, const std::string& what, const char* field, int l
   return v;
 }
 
+// Simplify, repair (collapses remove vertices), and aim again until the count is right:
+// the best of the attempts (meeting the body's bounds first, then nearest the target).
+std::vector<Tri> simplifyAndRepair(const Vertices& body_vertices,
+                                   const std::vector<const Vertices*>& example_ptrs,
+                                   const FullMesh& full, const std::vector<float>& positions,
+                                   const std::vector<unsigned>& indices, const MeshQuality& input,
+                                   const TrackingTopologyOptions& options) {
+  const int target = options.target_vertices;
+  int aim = target;
+  std::vector<Tri> best;
+  int best_count = -1;
+  bool best_meets = false;
+  for (int attempt = 0; attempt < 6; ++attempt) {
+    const size_t target_indices =
+        std::min(indices.size(), static_cast<size_t>(std::max(aim, 4)) * 6);
+    std::vector<Tri> simplified =
+        simplify(body_vertices, positions, indices, target_indices, input, options);
+    if (simplified.empty()) {
+      aim += 1 + target / 100;  // no manifold result near this target: try another
+      continue;
+    }
+    Repair repair(body_vertices, example_ptrs, full, options, simplified);
+    repair.run();
+    const int count = repair.vertexCount();
+    const bool meets = repair.worstScore() >= 0;  // the body's bounds hold
+    if (best_count < 0 || (meets && !best_meets) ||
+        (meets == best_meets && std::abs(count - target) < std::abs(best_count - target))) {
+      best = repair.triangles();
+      best_count = count;
+      best_meets = meets;
+    }
+    if (meets && std::abs(count - target) <= std::max(2, target / 100)) break;
+    aim += target - count;
+    if (!meets) aim += (attempt % 2 ? -1 : 1) * (1 + target / 200);  // another simplification
+  }
+  return best;
+}
+
+// Tracking vertices in increasing full-vertex order, triangles reindexed onto them.
+TrackingTopology compactTopology(const std::vector<Tri>& best, int nv) {
+  TrackingTopology topology;
+  topology.full_vertex_count = nv;
+  std::vector<int> index(nv, -1);
+  for (const Tri& t : best) {
+    for (const int v : t) index[v] = 0;
+  }
+  for (int v = 0; v < nv; ++v) {
+    if (index[v] == 0) {
+      index[v] = static_cast<int>(topology.full_vertex.size());
+      topology.full_vertex.push_back(v);
+    }
+  }
+  topology.triangles.resize(static_cast<int>(best.size()), 3);
+  for (int t = 0; t < static_cast<int>(best.size()); ++t) {
+    for (int k = 0; k < 3; ++k) topology.triangles(t, k) = index[best[t][k]];
+  }
+  return topology;
+}
+
 }  // namespace
 
 void TrackingTopologyOptions::Check() const {
@@ -954,59 +1038,14 @@ TrackingTopology buildTrackingTopology(const Vertices& body_vertices,
                 std::to_string(input.non_manifold_vertices) + " non-manifold vertices)");
   }
 
-  // Simplify, repair (collapses remove vertices), and aim again until the count is right.
-  const int target = options.target_vertices;
-  int aim = target;
-  std::vector<Tri> best;
-  int best_count = -1;
-  bool best_meets = false;
-  for (int attempt = 0; attempt < 6; ++attempt) {
-    const size_t target_indices =
-        std::min(indices.size(), static_cast<size_t>(std::max(aim, 4)) * 6);
-    std::vector<Tri> simplified =
-        simplify(body_vertices, positions, indices, target_indices, input, options);
-    if (simplified.empty()) {
-      aim += 1 + target / 100;  // no manifold result near this target: try another
-      continue;
-    }
-    Repair repair(body_vertices, example_ptrs, full, options, simplified);
-    repair.run();
-    const int count = repair.vertexCount();
-    const bool meets = repair.worstScore() >= 0;  // the body's bounds hold
-    if (best_count < 0 || (meets && !best_meets) ||
-        (meets == best_meets && std::abs(count - target) < std::abs(best_count - target))) {
-      best = repair.triangles();
-      best_count = count;
-      best_meets = meets;
-    }
-    if (meets && std::abs(count - target) <= std::max(2, target / 100)) break;
-    aim += target - count;
-    if (!meets) aim += (attempt % 2 ? -1 : 1) * (1 + target / 200);  // another simplification
-  }
-
+  const std::vector<Tri> best = simplifyAndRepair(body_vertices, example_ptrs, full, positions,
+                                                   indices, input, options);
   if (best.empty()) {
     throw Error("buildTrackingTopology: meshoptimizer gave no manifold mesh near " +
                 std::to_string(target) + " vertices");
   }
 
-  // Compact: tracking vertices in increasing full-vertex order.
-  TrackingTopology topology;
-  topology.full_vertex_count = nv;
-  std::vector<int> index(nv, -1);
-  for (const Tri& t : best) {
-    for (const int v : t) index[v] = 0;
-  }
-  for (int v = 0; v < nv; ++v) {
-    if (index[v] == 0) {
-      index[v] = static_cast<int>(topology.full_vertex.size());
-      topology.full_vertex.push_back(v);
-    }
-  }
-  topology.triangles.resize(static_cast<int>(best.size()), 3);
-  for (int t = 0; t < static_cast<int>(best.size()); ++t) {
-    for (int k = 0; k < 3; ++k) topology.triangles(t, k) = index[best[t][k]];
-  }
-  return topology;
+  return compactTopology(best, nv);
 }
 
 void writeTopology(std::ostream& out, const TrackingTopology& topology) {

@@ -19,14 +19,11 @@ namespace embody {
 struct TrackingTopologyOptions {
   // Tracking vertices; the result has this many within 1 % (unless max_error stops the
   // simplifier first). 4000 by speed against accuracy: the fitter's per-triangle work and
-  // the Poisson rebuild grow with it (a rebuild took 0.15 / 0.22 / 0.28 / 0.41 ms at 3000
-  // / 4000 / 5000 / 6500 vertices, bench/topology_bench.cc), while the full body lies on
-  // average 0.54 mm (99 % within 3.6 mm) from the 4000-vertex surface: a tenth of a pixel
-  // at 2.5 m, and far below the model's own error (4-20 mm). 6500 (Hasler et al.'s mesh)
-  // halves that error for twice the cost; 3000 raises it by a third.
+  // the Poisson rebuild grow with it (bench/topology_bench.cc measures both), while the
+  // full body's distance from the tracking surface shrinks with it.
   int target_vertices = 4000;
   // meshoptimizer's error bound, relative to the mesh extent (0.01 of 1.7 m = 17 mm); the
-  // simplifier stops early rather than exceed it (at 3000-6500 vertices it needs 0.001).
+  // simplifier stops early rather than exceed it.
   double max_error = 0.01;
   // Every triangle of the result has, on the input body, all angles >= min_angle_deg and
   // aspect ratio (model/mesh_quality.h) <= max_aspect. 15 degrees and 5 (a cap with two

@@ -19,16 +19,16 @@ namespace embody {
 std::vector<Vertices> trackingTopologyExamples(const MakehumanData& data);
 // The tracking topology of the MakeHuman body: buildTrackingTopology of the unshaped
 // rest body (vertices 0..body_vertex_count-1, body_triangles) with those examples.
-// Deterministic; a few seconds.
+// Deterministic.
 TrackingTopology buildBodyTrackingTopology(const MakehumanData& data,
                                            const TrackingTopologyOptions& options = {});
 
 // The landmarks of a tracking topology (full_vertex[v] = the full-body vertex of tracking
 // vertex v, TrackingTopology::full_vertex): each full-body landmark located on the
 // unshaped base mesh (data.mesh.vertices), then the tracking vertex nearest to it there.
-// The decimation need not keep a landmark (it drops the nipples: their stand-ins are 3
-// and 5 mm away; it keeps the navel), and the stand-in moves with its surroundings under
-// every shape, as the landmark does.
+// The decimation need not keep a landmark (then its stand-in is a nearby tracking
+// vertex), and the stand-in moves with its surroundings under every shape, as the
+// landmark does.
 // Throws embody::Error on an empty full_vertex or an id outside the body.
 TrackingLandmarks trackingLandmarks(const MakehumanData& data, const std::vector<int>& full_vertex);
 

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "core/error.h"
+#include "core/random.h"
 
 namespace embody {
 
@@ -64,21 +65,82 @@ int64_t ceilDiv(int64_t numerator, int64_t denominator) {  // denominator > 0
 // inside, y down: pixel centres exactly on a top or left edge belong to the triangle.
 bool isTopLeftEdge(int64_t dx, int64_t dy) { return dy < 0 || (dy == 0 && dx > 0); }
 
-// splitmix64 (Steele, Lea and Flood, OOPSLA 2014): tiny, fast, and the same numbers on
-// every platform and standard library, unlike std::normal_distribution.
-class SplitMix64 {
- public:
-  explicit SplitMix64(uint64_t seed) : state_(seed) {}
-  uint64_t next() {
-    uint64_t z = (state_ += 0x9e3779b97f4a7c15ULL);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
+// Sutherland-Hodgman: clips polygon[0, count) (a Renderer::ClipVertex array of
+// kMaxClipVertices) in place against the planes flagged in `crossed`; returns the new
+// count (under 3: nothing left).
+template <typename ClipVertex>
+int clipPolygon(ClipVertex* polygon, int count, uint8_t crossed,
+                const std::array<ClipPlane, kClipPlaneCount>& planes) {
+  ClipVertex clipped[kMaxClipVertices];
+  for (int k = 0; k < kClipPlaneCount && count >= 3; ++k) {
+    if (!(crossed & (1u << k))) continue;
+    int clipped_count = 0;
+    for (int i = 0; i < count; ++i) {
+      const ClipVertex& current = polygon[i];
+      const ClipVertex& next = polygon[(i + 1) % count];
+      const double d_current = planes[k].distance(current.projected);
+      const double d_next = planes[k].distance(next.projected);
+      if (d_current >= 0.0) clipped[clipped_count++] = current;
+      if ((d_current >= 0.0) != (d_next >= 0.0)) {
+        // Interpolate from the inside end: the faces sharing this edge get the very
+        // same new vertex, so clipping opens no crack between them.
+        const ClipVertex& inside = d_current >= 0.0 ? current : next;
+        const ClipVertex& outside = d_current >= 0.0 ? next : current;
+        const double d_inside = std::max(d_current, d_next);
+        const double d_outside = std::min(d_current, d_next);
+        const double t = d_inside / (d_inside - d_outside);
+        clipped[clipped_count++] = {inside.projected + t * (outside.projected - inside.projected),
+                                    inside.bary + t * (outside.bary - inside.bary)};
+      }
+    }
+    std::copy(clipped, clipped + clipped_count, polygon);
+    count = clipped_count;
   }
+  return count;
+}
 
- private:
-  uint64_t state_;
+// A triangle's pixels, walked row by row: the bounding box, the three edge functions at
+// its first pixel and their steps, and the plane of 1/z.
+struct EdgeWalk {
+  int x_min, x_max, y_min, y_max;
+  int64_t edge_row[3], step_x[3], step_y[3];
+  double inv_z_dx, inv_z_dy, inv_z_start, origin_y;
 };
+
+// Writes the walk's pixels that are nearer than what the buffers (width pixels a row)
+// hold; returns the number of pixels the triangle covers.
+int64_t scanTriangle(EdgeWalk walk, int width, int32_t id, float* inv_z_buffer,
+                     int32_t* triangle_buffer) {
+  int64_t fragments = 0;
+  for (int py = walk.y_min; py <= walk.y_max; ++py) {
+    int64_t e0 = walk.edge_row[0], e1 = walk.edge_row[1], e2 = walk.edge_row[2];
+    float* inv_z_row = inv_z_buffer + static_cast<size_t>(py) * width;
+    int32_t* triangle_row = triangle_buffer + static_cast<size_t>(py) * width;
+    double depth_key = walk.inv_z_dy * (py - walk.origin_y) + walk.inv_z_start;  // 1/z here
+    bool entered = false;
+    for (int px = walk.x_min; px <= walk.x_max; ++px) {
+      if ((e0 | e1 | e2) >= 0) {
+        entered = true;
+        ++fragments;
+        const float key = static_cast<float>(depth_key);
+        if (key > inv_z_row[px]) {  // nearer; exact ties keep the first drawn
+          inv_z_row[px] = key;
+          triangle_row[px] = id;
+        }
+      } else if (entered) {
+        break;  // a triangle is convex: nothing more on this row
+      }
+      e0 += walk.step_x[0];
+      e1 += walk.step_x[1];
+      e2 += walk.step_x[2];
+      depth_key += walk.inv_z_dx;
+    }
+    walk.edge_row[0] += walk.step_y[0];
+    walk.edge_row[1] += walk.step_y[1];
+    walk.edge_row[2] += walk.step_y[2];
+  }
+  return fragments;
+}
 
 // Rounds to the nearest integer, halves away from zero; inline, unlike std::llround.
 int64_t roundToInt(double value) {
@@ -211,7 +273,7 @@ void Renderer::buildNoiseTable(double sigma) {
 
 void Renderer::addNoise(cv::Mat& image, double sigma, uint64_t seed) {
   if (sigma != noise_sigma_) buildNoiseTable(sigma);
-  SplitMix64 random(seed);
+  Random random(seed);  // splitmix64: the same numbers on every platform
   const uint64_t count = noise_threshold_.size();
   // A 32-bit uniform picks a column with its high part of uniform * count, and the low
   // part, uniform again within the column, decides between it and its alias.
@@ -305,20 +367,14 @@ Renderer::ScreenVertex Renderer::toScreen(const Eigen::Vector3d& projected) {
           roundToInt(projected.y() * inv_z * kSubpixelScale), inv_z};
 }
 
-void Renderer::rasteriseLayer(const PinholeCamera& camera, const RenderLayer& layer,
-                              int layer_index, const RenderOptions& options) {
-  const Vertices& vertices = *layer.vertices;
-  const Triangles& triangles = *layer.triangles;
+void Renderer::projectVertices(const PinholeCamera& camera, const Vertices& vertices,
+                               double near_plane_m, LayerScratch& scratch) const {
   const int vertex_count = static_cast<int>(vertices.rows());
-  const int face_count = static_cast<int>(triangles.rows());
-  LayerScratch& scratch = layer_scratch_[layer_index];
   scratch.points.resize(vertex_count);
   scratch.projected.resize(vertex_count);
   scratch.screen.resize(vertex_count);
   scratch.outcodes.resize(vertex_count);
-  scratch.face_normals.resize(face_count);
-
-  const auto planes = clipPlanes(width_, height_, options.near_plane_m);
+  const auto planes = clipPlanes(width_, height_, near_plane_m);
   const Eigen::Matrix3d rotation = camera.cam_from_world.linear();
   const Eigen::Vector3d translation = camera.cam_from_world.translation();
   for (int v = 0; v < vertex_count; ++v) {
@@ -333,12 +389,23 @@ void Renderer::rasteriseLayer(const PinholeCamera& camera, const RenderLayer& la
     // Projected once per vertex, not once per face using it; only valid unclipped.
     if (outcode == 0) scratch.screen[v] = toScreen(projected);
   }
+}
+
+void Renderer::rasteriseLayer(const PinholeCamera& camera, const RenderLayer& layer,
+                              int layer_index, const RenderOptions& options) {
+  const Triangles& triangles = *layer.triangles;
+  const int vertex_count = static_cast<int>(layer.vertices->rows());
+  const int face_count = static_cast<int>(triangles.rows());
+  LayerScratch& scratch = layer_scratch_[layer_index];
+  projectVertices(camera, *layer.vertices, options.near_plane_m, scratch);
+  scratch.face_normals.resize(face_count);
 
   // One pass over the faces: normals (vertex normals are only needed by the shading pass,
   // after every face has added its share) and rasterisation.
+  const auto planes = clipPlanes(width_, height_, options.near_plane_m);
   const bool smooth = options.shading == Shading::kSmooth;
   if (smooth) scratch.vertex_normals.assign(vertex_count, Eigen::Vector3d::Zero());
-  ClipVertex polygon[kMaxClipVertices], clipped[kMaxClipVertices];
+  ClipVertex polygon[kMaxClipVertices];
   for (int f = 0; f < face_count; ++f) {
     const int corners[3] = {triangles(f, 0), triangles(f, 1), triangles(f, 2)};
     const Eigen::Vector3d& p0 = scratch.points[corners[0]];
@@ -363,34 +430,10 @@ void Renderer::rasteriseLayer(const PinholeCamera& camera, const RenderLayer& la
       rasteriseTriangle(screen, nullptr, layer_index, f, back_facing);
       continue;
     }
-    // Sutherland-Hodgman against the planes some corner is outside of.
+    // Clipped against the planes some corner is outside of, then drawn as a fan.
     for (int k = 0; k < 3; ++k)
       polygon[k] = {scratch.projected[corners[k]], Eigen::Vector3d::Unit(k)};
-    int count = 3;
-    for (int k = 0; k < kClipPlaneCount && count >= 3; ++k) {
-      if (!(crossed & (1u << k))) continue;
-      int clipped_count = 0;
-      for (int i = 0; i < count; ++i) {
-        const ClipVertex& current = polygon[i];
-        const ClipVertex& next = polygon[(i + 1) % count];
-        const double d_current = planes[k].distance(current.projected);
-        const double d_next = planes[k].distance(next.projected);
-        if (d_current >= 0.0) clipped[clipped_count++] = current;
-        if ((d_current >= 0.0) != (d_next >= 0.0)) {
-          // Interpolate from the inside end: the faces sharing this edge get the very
-          // same new vertex, so clipping opens no crack between them.
-          const ClipVertex& inside = d_current >= 0.0 ? current : next;
-          const ClipVertex& outside = d_current >= 0.0 ? next : current;
-          const double d_inside = std::max(d_current, d_next);
-          const double d_outside = std::min(d_current, d_next);
-          const double t = d_inside / (d_inside - d_outside);
-          clipped[clipped_count++] = {inside.projected + t * (outside.projected - inside.projected),
-                                      inside.bary + t * (outside.bary - inside.bary)};
-        }
-      }
-      std::copy(clipped, clipped + clipped_count, polygon);
-      count = clipped_count;
-    }
+    const int count = clipPolygon(polygon, 3, crossed, planes);
     for (int i = 1; i + 1 < count; ++i) {
       const ClipVertex* fan[3] = {&polygon[0], &polygon[i], &polygon[i + 1]};
       const ScreenVertex screen[3] = {toScreen(fan[0]->projected), toScreen(fan[1]->projected),
@@ -399,15 +442,19 @@ void Renderer::rasteriseLayer(const PinholeCamera& camera, const RenderLayer& la
       rasteriseTriangle(screen, barys, layer_index, f, back_facing);
     }
   }
-  if (smooth) {  // Lambert at each vertex, for either side; shading interpolates it
-    const Eigen::Vector3d towards_light = -options.light_dir_in_cam.normalized();
-    scratch.vertex_lambert.resize(vertex_count);
-    for (int v = 0; v < vertex_count; ++v) {
-      const double length = scratch.vertex_normals[v].norm();
-      const double cosine =
-          length > 0.0 ? scratch.vertex_normals[v].dot(towards_light) / length : 0.0;
-      scratch.vertex_lambert[v] = {std::max(0.0, cosine), std::max(0.0, -cosine)};
-    }
+  if (smooth) setVertexLambert(options, scratch);
+}
+
+// Lambert at each vertex, for either side; shading interpolates it.
+void Renderer::setVertexLambert(const RenderOptions& options, LayerScratch& scratch) {
+  const Eigen::Vector3d towards_light = -options.light_dir_in_cam.normalized();
+  const int vertex_count = static_cast<int>(scratch.vertex_normals.size());
+  scratch.vertex_lambert.resize(vertex_count);
+  for (int v = 0; v < vertex_count; ++v) {
+    const double length = scratch.vertex_normals[v].norm();
+    const double cosine =
+        length > 0.0 ? scratch.vertex_normals[v].dot(towards_light) / length : 0.0;
+    scratch.vertex_lambert[v] = {std::max(0.0, cosine), std::max(0.0, -cosine)};
   }
 }
 
@@ -421,19 +468,20 @@ void Renderer::rasteriseTriangle(const ScreenVertex* corners, const Eigen::Vecto
     std::swap(order[1], order[2]);
     doubled_area = -doubled_area;
   }
+  EdgeWalk walk;
   const int64_t x[3] = {corners[order[0]].x, corners[order[1]].x, corners[order[2]].x};
   const int64_t y[3] = {corners[order[0]].y, corners[order[1]].y, corners[order[2]].y};
   const double inv_z[3] = {corners[order[0]].inv_z, corners[order[1]].inv_z,
                            corners[order[2]].inv_z};
-  const int x_min =
+  walk.x_min =
       static_cast<int>(std::max<int64_t>(0, ceilDiv(std::min({x[0], x[1], x[2]}), kSubpixel)));
-  const int x_max = static_cast<int>(
+  walk.x_max = static_cast<int>(
       std::min<int64_t>(width_ - 1, floorDiv(std::max({x[0], x[1], x[2]}), kSubpixel)));
-  const int y_min =
+  walk.y_min =
       static_cast<int>(std::max<int64_t>(0, ceilDiv(std::min({y[0], y[1], y[2]}), kSubpixel)));
-  const int y_max = static_cast<int>(
+  walk.y_max = static_cast<int>(
       std::min<int64_t>(height_ - 1, floorDiv(std::max({y[0], y[1], y[2]}), kSubpixel)));
-  if (x_min > x_max || y_min > y_max) return;
+  if (walk.x_min > walk.x_max || walk.y_min > walk.y_max) return;
 
   // Edge function i is zero on the edge opposite corner i and equals doubled_area at it;
   // divided by the area it is barycentric i, a plane over the pixels.
@@ -441,15 +489,15 @@ void Renderer::rasteriseTriangle(const ScreenVertex* corners, const Eigen::Vecto
   triangle.origin_x = x[0] / kSubpixelScale;
   triangle.origin_y = y[0] / kSubpixelScale;
   const double inv_area_px = (kSubpixelScale * kSubpixelScale) / doubled_area;
-  const int64_t start_x = x_min * kSubpixel, start_y = y_min * kSubpixel;
-  int64_t edge_row[3], step_x[3], step_y[3];
+  const int64_t start_x = walk.x_min * kSubpixel, start_y = walk.y_min * kSubpixel;
   double bary_plane[3][3];
   for (int i = 0; i < 3; ++i) {
     const int a = i == 2 ? 0 : i + 1, b = i == 0 ? 2 : i - 1;
     const int64_t dx = x[b] - x[a], dy = y[b] - y[a];
-    edge_row[i] = dx * (start_y - y[a]) - dy * (start_x - x[a]) - (isTopLeftEdge(dx, dy) ? 0 : 1);
-    step_x[i] = -dy * kSubpixel;
-    step_y[i] = dx * kSubpixel;
+    walk.edge_row[i] =
+        dx * (start_y - y[a]) - dy * (start_x - x[a]) - (isTopLeftEdge(dx, dy) ? 0 : 1);
+    walk.step_x[i] = -dy * kSubpixel;
+    walk.step_y[i] = dx * kSubpixel;
     const double dx_px = dx / kSubpixelScale, dy_px = dy / kSubpixelScale;
     bary_plane[i][0] = -dy_px * inv_area_px;
     bary_plane[i][1] = dx_px * inv_area_px;
@@ -484,37 +532,12 @@ void Renderer::rasteriseTriangle(const ScreenVertex* corners, const Eigen::Vecto
   raster_triangles_.push_back(triangle);
   ++stats_.triangles_rasterised;
 
-  int64_t fragments = 0;
-  const double inv_z_dx = triangle.inv_z[0], inv_z_dy = triangle.inv_z[1];
-  const double inv_z_start = inv_z_dx * (x_min - triangle.origin_x) + triangle.inv_z[2];
-  for (int py = y_min; py <= y_max; ++py) {
-    int64_t e0 = edge_row[0], e1 = edge_row[1], e2 = edge_row[2];
-    float* inv_z_row = inv_z_buffer_.data() + static_cast<size_t>(py) * width_;
-    int32_t* triangle_row = triangle_buffer_.data() + static_cast<size_t>(py) * width_;
-    double depth_key = inv_z_dy * (py - triangle.origin_y) + inv_z_start;  // 1/z here
-    bool entered = false;
-    for (int px = x_min; px <= x_max; ++px) {
-      if ((e0 | e1 | e2) >= 0) {
-        entered = true;
-        ++fragments;
-        const float key = static_cast<float>(depth_key);
-        if (key > inv_z_row[px]) {  // nearer; exact ties keep the first drawn
-          inv_z_row[px] = key;
-          triangle_row[px] = id;
-        }
-      } else if (entered) {
-        break;  // a triangle is convex: nothing more on this row
-      }
-      e0 += step_x[0];
-      e1 += step_x[1];
-      e2 += step_x[2];
-      depth_key += inv_z_dx;
-    }
-    edge_row[0] += step_y[0];
-    edge_row[1] += step_y[1];
-    edge_row[2] += step_y[2];
-  }
-  stats_.fragments += fragments;
+  walk.inv_z_dx = triangle.inv_z[0];
+  walk.inv_z_dy = triangle.inv_z[1];
+  walk.inv_z_start = walk.inv_z_dx * (walk.x_min - triangle.origin_x) + triangle.inv_z[2];
+  walk.origin_y = triangle.origin_y;
+  stats_.fragments +=
+      scanTriangle(walk, width_, id, inv_z_buffer_.data(), triangle_buffer_.data());
 }
 
 void Renderer::shade(std::span<const RenderLayer> layers, const RenderOptions& options,

@@ -129,6 +129,11 @@ class Renderer {
   static ScreenVertex toScreen(const Eigen::Vector3d& projected);
   void rasteriseLayer(const PinholeCamera& camera, const RenderLayer& layer, int layer_index,
                       const RenderOptions& options);
+  // Steps of rasteriseLayer: the layer's vertices into the camera, and smooth shading's
+  // per-vertex Lambert terms from the summed normals.
+  void projectVertices(const PinholeCamera& camera, const Vertices& vertices, double near_plane_m,
+                       LayerScratch& scratch) const;
+  static void setVertexLambert(const RenderOptions& options, LayerScratch& scratch);
   // `barys`: the corners' barycentric coordinates in the face, or null when the corners
   // are the face's own.
   void rasteriseTriangle(const ScreenVertex* corners, const Eigen::Vector3d* barys, int layer_index,

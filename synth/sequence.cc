@@ -111,85 +111,88 @@ cv::Mat proceduralBackground(int width, int height, uint64_t seed) {
   return image;
 }
 
-SequenceReport renderSequence(const MakehumanData& data, const SequenceOptions& options,
-                              const fs::path& sidecar, const std::function<void(int, int)>& progress) {
-  options.Check();
-  const auto start = std::chrono::steady_clock::now();
-  const int body_count = data.mesh.body_vertex_count;
-  const ShapedBody body = shapeBody(data, options.shape);
-  const BodyMeasurements measured = measureBody(body.rest_vertices.topRows(body_count),
-                                                data.mesh.body_triangles, data.skeleton, body.joint_rest);
-  // Stand the rest pose on the floor (y = 0).
-  const Eigen::Vector3d on_floor(0, -minY(body.rest_vertices, body_count), 0);
+namespace {
 
-  // The motion as a list of poses.
+// The clip's frames from --bvh-first-frame every --bvh-step, the ground track centred on
+// the origin, where the camera looks.
+std::vector<BodyPose> bvhPoses(const MakehumanData& data, const SequenceOptions& options,
+                               const Vertices& joint_rest) {
   std::vector<BodyPose> poses;
-  if (!options.bvh.empty()) {
-    const BvhClip clip = readBvh(options.bvh);
-    const BvhRetargeter retargeter(clip, data.skeleton, body.joint_rest);
-    for (int f = options.bvh_first_frame; f < clip.frameCount(); f += options.bvh_frame_step) {
-      poses.push_back(retargeter.pose(f));
-      if (options.max_frames > 0 && static_cast<int>(poses.size()) >= options.max_frames) break;
-    }
-    if (poses.empty()) throw Error(options.bvh.string() + ": no frame at or after --bvh-first-frame");
-    // Centre the walk's ground track on the origin, where the camera looks.
-    Eigen::Vector3d lo = poses[0].root_offset_m, hi = lo;
-    for (const BodyPose& p : poses) {
-      lo = lo.cwiseMin(p.root_offset_m);
-      hi = hi.cwiseMax(p.root_offset_m);
-    }
-    const Eigen::Vector3d centre(0.5 * (lo.x() + hi.x()), 0, 0.5 * (lo.z() + hi.z()));
-    for (BodyPose& p : poses) p.root_offset_m -= centre;
-  } else {
-    std::vector<BodyPose> keys;
-    for (const std::string& name : options.pose_chain) {
-      keys.push_back(name == "rest" ? BodyPose::rest(data.skeleton) : data.pose(name));
-    }
-    for (size_t k = 0; k + 1 < keys.size() || (keys.size() == 1 && k == 0); ++k) {
-      const BodyPose& next = keys.size() == 1 ? keys[0] : keys[k + 1];
-      for (int i = 0; i < options.frames_per_pose; ++i) {
-        poses.push_back(slerpPose(keys[k], next, static_cast<double>(i) / options.frames_per_pose));
-      }
-      if (keys.size() == 1) break;
-    }
-    if (keys.size() > 1) poses.push_back(keys.back());
-    if (options.max_frames > 0 && static_cast<int>(poses.size()) > options.max_frames) {
-      poses.resize(options.max_frames);
-    }
+  const BvhClip clip = readBvh(options.bvh);
+  const BvhRetargeter retargeter(clip, data.skeleton, joint_rest);
+  for (int f = options.bvh_first_frame; f < clip.frameCount(); f += options.bvh_frame_step) {
+    poses.push_back(retargeter.pose(f));
+    if (options.max_frames > 0 && static_cast<int>(poses.size()) >= options.max_frames) break;
   }
+  if (poses.empty()) throw Error(options.bvh.string() + ": no frame at or after --bvh-first-frame");
+  Eigen::Vector3d lo = poses[0].root_offset_m, hi = lo;
+  for (const BodyPose& p : poses) {
+    lo = lo.cwiseMin(p.root_offset_m);
+    hi = hi.cwiseMax(p.root_offset_m);
+  }
+  const Eigen::Vector3d centre(0.5 * (lo.x() + hi.x()), 0, 0.5 * (lo.z() + hi.z()));
+  for (BodyPose& p : poses) p.root_offset_m -= centre;
+  return poses;
+}
 
-  // Appearance.
-  const cv::Mat skin = options.skin.empty() ? cv::Mat() : loadTexture(data.skinTexture(options.skin));
+// The pose chain, each pose slerped into the next over --frames-per-pose frames.
+std::vector<BodyPose> chainPoses(const MakehumanData& data, const SequenceOptions& options) {
+  std::vector<BodyPose> poses;
+  std::vector<BodyPose> keys;
+  for (const std::string& name : options.pose_chain) {
+    keys.push_back(name == "rest" ? BodyPose::rest(data.skeleton) : data.pose(name));
+  }
+  for (size_t k = 0; k + 1 < keys.size() || (keys.size() == 1 && k == 0); ++k) {
+    const BodyPose& next = keys.size() == 1 ? keys[0] : keys[k + 1];
+    for (int i = 0; i < options.frames_per_pose; ++i) {
+      poses.push_back(slerpPose(keys[k], next, static_cast<double>(i) / options.frames_per_pose));
+    }
+    if (keys.size() == 1) break;
+  }
+  if (keys.size() > 1) poses.push_back(keys.back());
+  if (options.max_frames > 0 && static_cast<int>(poses.size()) > options.max_frames) {
+    poses.resize(options.max_frames);
+  }
+  return poses;
+}
+
+std::vector<Garment> loadGarments(const MakehumanData& data, const SequenceOptions& options,
+                                  const Vertices& rest_vertices) {
   std::vector<Garment> garments;
   for (const std::string& name : options.clothes) {
     Garment g;
     g.proxy = data.loadClothes(name);
-    g.dressed = fitGarment(data, g.proxy, body.rest_vertices);
+    g.dressed = fitGarment(data, g.proxy, rest_vertices);
     g.texture = loadTexture(g.proxy.texture);
     garments.push_back(std::move(g));
   }
-  cv::Mat background;
-  if (!options.background.empty()) {
-    background = cv::imread(options.background.string(), cv::IMREAD_COLOR);
-    if (background.empty()) throw Error("cannot read background image " + options.background.string());
-  } else {
-    background = proceduralBackground(options.width, options.height, options.seed);
-  }
+  return garments;
+}
 
-  // The recording's header.
+cv::Mat loadBackground(const SequenceOptions& options) {
+  if (options.background.empty()) {
+    return proceduralBackground(options.width, options.height, options.seed);
+  }
+  cv::Mat background = cv::imread(options.background.string(), cv::IMREAD_COLOR);
+  if (background.empty()) throw Error("cannot read background image " + options.background.string());
+  return background;
+}
+
+// The camera at time t in [0, 1] of the sequence (it orbits by --orbit degrees).
+void placeCamera(const SequenceOptions& options, double t, PinholeCamera& camera) {
+  const double azimuth = (options.azimuth_deg + options.orbit_deg * t) * M_PI / 180.0;
+  const Eigen::Vector3d eye(options.camera_distance_m * std::sin(azimuth), options.camera_height_m,
+                            options.camera_distance_m * std::cos(azimuth));
+  camera.lookAt(eye, Eigen::Vector3d(0, options.look_at_height_m, 0));
+}
+
+Recording recordingHeader(const SequenceOptions& options, const PinholeCamera& camera,
+                          const BodyMeasurements& measured) {
   Recording header;
   header.fps = options.fps;
   header.width = options.width;
   header.height = options.height;
   header.generator = "embody " EMBODY_VERSION " render";
-  PinholeCamera camera = PinholeCamera::fromFocal(options.width, options.height, options.focal_px);
-  auto placeCamera = [&](double t) {
-    const double azimuth = (options.azimuth_deg + options.orbit_deg * t) * M_PI / 180.0;
-    const Eigen::Vector3d eye(options.camera_distance_m * std::sin(azimuth), options.camera_height_m,
-                              options.camera_distance_m * std::cos(azimuth));
-    camera.lookAt(eye, Eigen::Vector3d(0, options.look_at_height_m, 0));
-  };
-  placeCamera(0);
   header.camera.K = camera.K;
   header.camera.cam_from_floor = camera.cam_from_world;
   SubjectTruth subject;
@@ -202,18 +205,97 @@ SequenceReport renderSequence(const MakehumanData& data, const SequenceOptions& 
   subject.clothes = options.clothes;
   header.subject = subject;
   for (const auto& [name, node] : recordedJoints()) header.joint_names.push_back(name);
+  return header;
+}
+
+// The skeleton node of each recordedJoints() entry.
+std::vector<int> recordedJointNodes(const Skeleton& skeleton) {
   std::vector<int> joint_nodes;
   for (const auto& [name, node] : recordedJoints()) {
     int index = -1;
-    for (size_t n = 0; n < data.skeleton.nodes.size(); ++n) {
-      if (data.skeleton.nodes[n].name == node) index = static_cast<int>(n);
+    for (size_t n = 0; n < skeleton.nodes.size(); ++n) {
+      if (skeleton.nodes[n].name == node) index = static_cast<int>(n);
     }
     if (index < 0) throw Error("skeleton lacks node '" + node + "'");
     joint_nodes.push_back(index);
   }
+  return joint_nodes;
+}
+
+// The skin, then each garment (textured where it has a texture and corner uvs).
+std::vector<RenderLayer> frameLayers(const MakehumanData& data, const Vertices& posed,
+                                     const cv::Mat& skin, const std::vector<Garment>& garments) {
+  std::vector<RenderLayer> layers;
+  RenderLayer skin_layer;
+  skin_layer.vertices = &posed;
+  skin_layer.triangles = &data.mesh.body_triangles;
+  if (!skin.empty()) {
+    skin_layer.corner_uvs = &data.mesh.body_corner_uvs;
+    skin_layer.texture = &skin;
+  }
+  layers.push_back(skin_layer);
+  for (const Garment& g : garments) {
+    RenderLayer layer;
+    layer.vertices = &g.posed;
+    layer.triangles = &g.proxy.triangles;
+    if (!g.texture.empty() && g.proxy.corner_uvs.rows() == g.proxy.triangles.rows() * 3) {
+      layer.corner_uvs = &g.proxy.corner_uvs;
+      layer.texture = &g.texture;
+    }
+    layers.push_back(layer);
+  }
+  return layers;
+}
+
+// Frame f's ground truth: the bones that are not at rest, and the recorded joints in 3-D
+// and in the image.
+FrameTruth frameTruth(const MakehumanData& data, const SequenceOptions& options, size_t f,
+                      const BodyPose& pose, const Vertices& joints,
+                      const std::vector<int>& joint_nodes, const PinholeCamera& camera) {
+  FrameTruth truth;
+  truth.index = static_cast<int64_t>(f);
+  truth.time_s = f / options.fps;
+  if (options.orbit_deg != 0) truth.cam_from_floor = camera.cam_from_world;
+  for (size_t b = 0; b < data.skeleton.bones.size(); ++b) {
+    if (pose.bone_rotations[b].angularDistance(Eigen::Quaterniond::Identity()) > 1e-6) {
+      truth.pose[data.skeleton.bones[b].name] = pose.bone_rotations[b];
+    }
+  }
+  truth.root_position_m = joints.row(joint_nodes[0]).transpose();
+  for (int node : joint_nodes) {
+    const Eigen::Vector3d p = joints.row(node).transpose();
+    truth.joints_3d.push_back(p);
+    truth.joints_2d.push_back(camera.project(p));
+  }
+  return truth;
+}
+
+}  // namespace
+
+SequenceReport renderSequence(const MakehumanData& data, const SequenceOptions& options,
+                              const fs::path& sidecar, const std::function<void(int, int)>& progress) {
+  options.Check();
+  const auto start = std::chrono::steady_clock::now();
+  const int body_count = data.mesh.body_vertex_count;
+  const ShapedBody body = shapeBody(data, options.shape);
+  const BodyMeasurements measured = measureBody(body.rest_vertices.topRows(body_count),
+                                                data.mesh.body_triangles, data.skeleton, body.joint_rest);
+  // Stand the rest pose on the floor (y = 0).
+  const Eigen::Vector3d on_floor(0, -minY(body.rest_vertices, body_count), 0);
+  const std::vector<BodyPose> poses =
+      options.bvh.empty() ? chainPoses(data, options) : bvhPoses(data, options, body.joint_rest);
+
+  // Appearance.
+  const cv::Mat skin = options.skin.empty() ? cv::Mat() : loadTexture(data.skinTexture(options.skin));
+  std::vector<Garment> garments = loadGarments(data, options, body.rest_vertices);
+  const cv::Mat background = loadBackground(options);
+
+  PinholeCamera camera = PinholeCamera::fromFocal(options.width, options.height, options.focal_px);
+  placeCamera(options, 0, camera);
+  const std::vector<int> joint_nodes = recordedJointNodes(data.skeleton);
   RecordingWriterOptions writer_options = options.writer;
   writer_options.masks = true;
-  RecordingWriter writer(sidecar, header, writer_options);
+  RecordingWriter writer(sidecar, recordingHeader(options, camera, measured), writer_options);
   {
     Vertices rest_on_floor = body.rest_vertices.topRows(body_count);
     rest_on_floor.rowwise() += on_floor.transpose();
@@ -231,50 +313,20 @@ SequenceReport renderSequence(const MakehumanData& data, const SequenceOptions& 
     const auto transforms = skinningTransforms(data.skeleton, body.joint_rest, pose);
     skinPoints(body.rest_vertices, data.mesh.skin, transforms, posed);
     for (Garment& g : garments) poseGarment(g.dressed, transforms, g.posed);
-    if (moving) placeCamera(poses.size() > 1 ? static_cast<double>(f) / (poses.size() - 1) : 0.0);
-
-    std::vector<RenderLayer> layers;
-    RenderLayer skin_layer;
-    skin_layer.vertices = &posed;
-    skin_layer.triangles = &data.mesh.body_triangles;
-    if (!skin.empty()) {
-      skin_layer.corner_uvs = &data.mesh.body_corner_uvs;
-      skin_layer.texture = &skin;
+    if (moving) {
+      placeCamera(options, poses.size() > 1 ? static_cast<double>(f) / (poses.size() - 1) : 0.0,
+                  camera);
     }
-    layers.push_back(skin_layer);
-    for (const Garment& g : garments) {
-      RenderLayer layer;
-      layer.vertices = &g.posed;
-      layer.triangles = &g.proxy.triangles;
-      if (!g.texture.empty() && g.proxy.corner_uvs.rows() == g.proxy.triangles.rows() * 3) {
-        layer.corner_uvs = &g.proxy.corner_uvs;
-        layer.texture = &g.texture;
-      }
-      layers.push_back(layer);
-    }
+    const std::vector<RenderLayer> layers = frameLayers(data, posed, skin, garments);
     RenderOptions render = options.render;
     render.noise_seed = options.render.noise_seed ^ (options.seed * 1000003ull + f);
     const auto t0 = std::chrono::steady_clock::now();
     renderer.render(camera, layers, background, render, output);
     render_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 
-    FrameTruth truth;
-    truth.index = static_cast<int64_t>(f);
-    truth.time_s = f / options.fps;
-    if (moving) truth.cam_from_floor = camera.cam_from_world;
-    for (size_t b = 0; b < data.skeleton.bones.size(); ++b) {
-      if (pose.bone_rotations[b].angularDistance(Eigen::Quaterniond::Identity()) > 1e-6) {
-        truth.pose[data.skeleton.bones[b].name] = pose.bone_rotations[b];
-      }
-    }
     const Vertices joints = poseJoints(transforms, body.joint_rest);
-    truth.root_position_m = joints.row(joint_nodes[0]).transpose();
-    for (int node : joint_nodes) {
-      const Eigen::Vector3d p = joints.row(node).transpose();
-      truth.joints_3d.push_back(p);
-      truth.joints_2d.push_back(camera.project(p));
-    }
-    writer.append(output.image, output.mask, std::move(truth));
+    writer.append(output.image, output.mask,
+                  frameTruth(data, options, f, pose, joints, joint_nodes, camera));
     if (progress) progress(static_cast<int>(f) + 1, static_cast<int>(poses.size()));
   }
   writer.finish();

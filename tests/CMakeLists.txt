@@ -5,7 +5,7 @@ target_compile_definitions(embody_test_support PRIVATE
   EMBODY_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 
 # One ctest name per area; the tests needing MakeHuman data skip when it is absent.
-foreach(area model capture tracker display synth)
+foreach(area core model capture tracker display synth)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*_test.cc)
   if(sources)
     embody_add_test(${area} SOURCES ${sources}

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "core/error.h"
+#include "core/mesh_geometry.h"
 
 namespace embody {
 namespace {
@@ -68,12 +69,7 @@ Eigen::Vector2f pointAtArcLength(const std::vector<cv::Point>& contour,
 // contour joins neighbouring pixels, so the boundary points are the steps.
 int enclosedPixels(const std::vector<cv::Point>& contour) {
   if (contour.size() < 2) return static_cast<int>(contour.size());
-  int64_t twice_area = 0;
-  for (size_t i = 0; i < contour.size(); ++i) {
-    const cv::Point& a = contour[i];
-    const cv::Point& b = contour[(i + 1) % contour.size()];
-    twice_area += int64_t{a.x} * b.y - int64_t{b.x} * a.y;
-  }
+  const int64_t twice_area = twiceSignedAreaExact(contour);
   return static_cast<int>((std::abs(twice_area) + static_cast<int64_t>(contour.size())) / 2 + 1);
 }
 
@@ -94,13 +90,12 @@ void resampleContour(const std::vector<cv::Point>& contour, const SilhouetteOpti
                      std::vector<float>& arc, Silhouette& out) {
   arc.resize(contour.size() + 1);
   arc[0] = 0;
-  int64_t twice_signed_area = 0;
   for (size_t i = 0; i < contour.size(); ++i) {
     const cv::Point& a = contour[i];
     const cv::Point& b = contour[(i + 1) % contour.size()];
     arc[i + 1] = arc[i] + static_cast<float>(std::hypot(b.x - a.x, b.y - a.y));
-    twice_signed_area += int64_t{a.x} * b.y - int64_t{b.x} * a.y;
   }
+  const int64_t twice_signed_area = twiceSignedAreaExact(contour);
   const float perimeter = arc.back();
   if (perimeter <= 0) {
     singlePixelOutline(contour.front(), out);
