@@ -1,5 +1,6 @@
 #include "core/mesh_geometry.h"
 
+#include <Eigen/Geometry>  // cross()
 #include <algorithm>
 #include <array>
 #include <cmath>

@@ -1042,7 +1042,7 @@ TrackingTopology buildTrackingTopology(const Vertices& body_vertices,
                                                    indices, input, options);
   if (best.empty()) {
     throw Error("buildTrackingTopology: meshoptimizer gave no manifold mesh near " +
-                std::to_string(target) + " vertices");
+                std::to_string(options.target_vertices) + " vertices");
   }
 
   return compactTopology(best, nv);
