@@ -44,8 +44,9 @@ template <typename Engine>
 double uniform53(Engine& engine) {  // [0, 1)
   return static_cast<double>(engine() >> 11) * 0x1p-53;
 }
+// (0, 1]: (k + 1/2) / 2^53, the middle of the k-th step (the last rounds to 1).
 template <typename Engine>
-double uniform53Open(Engine& engine) {  // (0, 1): k + 1/2 of 2^53 equal steps
+double uniform53Midpoint(Engine& engine) {
   return (static_cast<double>(engine() >> 11) + 0.5) * 0x1p-53;
 }
 

@@ -24,7 +24,7 @@ Eigen::MatrixXd orthonormalColumns(const Eigen::MatrixXd& Y) {
 // output is implementation-defined): Box-Muller on 53-bit uniforms.
 Eigen::MatrixXd gaussianMatrix(int rows, int cols, uint64_t seed) {
   std::mt19937_64 gen(seed);  // not Random: the stream is part of the learned model
-  const auto uniform = [&] { return uniform53Open(gen); };
+  const auto uniform = [&] { return uniform53Midpoint(gen); };
   Eigen::MatrixXd G(rows, cols);
   for (Eigen::Index i = 0; i < G.size(); i += 2) {
     const double r = std::sqrt(-2 * std::log(uniform())), t = 2 * M_PI * uniform();

@@ -59,9 +59,9 @@ TEST(Uniform53, IsTheTopBitsOfTheEngine) {
   };
   Fixed zero{0}, ones{~uint64_t{0}};
   EXPECT_EQ(uniform53(zero), 0.0);
-  EXPECT_EQ(uniform53Open(zero), 0x1p-54);
+  EXPECT_EQ(uniform53Midpoint(zero), 0x1p-54);
   EXPECT_LT(uniform53(ones), 1.0);
-  EXPECT_LT(uniform53Open(ones), 1.0);
+  EXPECT_EQ(uniform53Midpoint(ones), 1.0);  // 1 - 2^-54 rounds to 1: never 0, at most 1
 }
 
 }  // namespace
