@@ -3,7 +3,6 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
-#include <Eigen/Geometry>  // cross()
 #include <cmath>
 #include <cstdint>
 #include <limits>

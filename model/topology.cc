@@ -14,7 +14,9 @@
 #include <ostream>
 #include <tuple>
 
+#include "core/binary_io.h"
 #include "core/error.h"
+#include "core/union_find.h"
 #include "model/mesh_quality.h"
 
 namespace embody {
@@ -256,12 +258,33 @@ class Repair {
 
   // Applies the change if the full vertices of its triangles stay near (class comment).
   bool apply(const Change& change) {
-    std::vector<int> ids, affected;
+    std::vector<int> affected;
     for (const auto& [t, corners] : change) {
-      ids.push_back(t);
       affected.insert(affected.end(), owned_[t].begin(), owned_[t].end());
     }
-    // Candidate owners: the new triangles and every unchanged one touching the change.
+    const std::vector<std::pair<int, double>> owners =
+        nearestOwners(affected, candidateOwners(change));
+    double before = 0, after = 0;
+    for (size_t i = 0; i < affected.size(); ++i) {
+      before = std::max(before, distance_[affected[i]]);
+      after = std::max(after, owners[i].second);
+    }
+    if (after > std::max(tolerance_, before)) return false;
+    replaceTriangles(change);
+    markDirty(change);
+    for (size_t i = 0; i < affected.size(); ++i) {
+      owner_[affected[i]] = owners[i].first;
+      distance_[affected[i]] = owners[i].second;
+      owned_[owners[i].first].push_back(affected[i]);
+    }
+    return true;
+  }
+
+  // The triangles that may own a full vertex after the change: its new triangles and
+  // every unchanged one touching it.
+  std::vector<std::pair<int, Tri>> candidateOwners(const Change& change) const {
+    std::vector<int> ids;
+    for (const auto& [t, corners] : change) ids.push_back(t);
     std::vector<std::pair<int, Tri>> candidates;
     for (const auto& [t, corners] : change) {
       if (corners != kDead) candidates.emplace_back(t, corners);
@@ -276,11 +299,16 @@ class Repair {
     for (const int t : ring) {
       if (std::find(ids.begin(), ids.end(), t) == ids.end()) candidates.emplace_back(t, tri_[t]);
     }
-    double before = 0, after = 0;
-    std::vector<std::pair<int, double>> owners(affected.size());
-    for (size_t i = 0; i < affected.size(); ++i) {
-      const int f = affected[i];
-      const Eigen::Vector3d q = pos(f);
+    return candidates;
+  }
+
+  // Each full vertex's nearest candidate triangle and its distance to it, metres.
+  std::vector<std::pair<int, double>> nearestOwners(
+      const std::vector<int>& full_vertices,
+      const std::vector<std::pair<int, Tri>>& candidates) const {
+    std::vector<std::pair<int, double>> owners(full_vertices.size());
+    for (size_t i = 0; i < full_vertices.size(); ++i) {
+      const Eigen::Vector3d q = pos(full_vertices[i]);
       double best = std::numeric_limits<double>::infinity();
       int best_t = -1;
       for (const auto& [t, c] : candidates) {
@@ -291,11 +319,12 @@ class Repair {
         }
       }
       owners[i] = {best_t, std::sqrt(best)};
-      before = std::max(before, distance_[f]);
-      after = std::max(after, owners[i].second);
     }
-    if (after > std::max(tolerance_, before)) return false;
+    return owners;
+  }
 
+  // The change's corners into the mesh: vertex stars, liveness and used vertices.
+  void replaceTriangles(const Change& change) {
     for (const auto& [t, corners] : change) {
       const Tri old = tri_[t];
       if (alive_[t]) {
@@ -314,6 +343,10 @@ class Repair {
         for (const int v : old) used_[v] = !vt_[v].empty();
       }
     }
+  }
+
+  // New scores for the changed triangles; flips, moves and collapses around them to retry.
+  void markDirty(const Change& change) {
     for (const auto& [t, corners] : change) {
       if (corners == kDead) continue;
       score_[t] = score(corners);
@@ -325,12 +358,6 @@ class Repair {
         }
       }
     }
-    for (size_t i = 0; i < affected.size(); ++i) {
-      owner_[affected[i]] = owners[i].first;
-      distance_[affected[i]] = owners[i].second;
-      owned_[owners[i].first].push_back(affected[i]);
-    }
-    return true;
   }
 
   // A dead triangle to fill by a change.
@@ -786,21 +813,14 @@ std::vector<Tri> dropPinchedParts(const Vertices& vertices, const std::vector<Tr
     }
   }
   std::sort(uses.begin(), uses.end());
-  std::vector<int> parent(n);
-  std::iota(parent.begin(), parent.end(), 0);
-  const auto find = [&](int x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  };
+  UnionFind parts_of(n);  // each part's representative is its lowest triangle
   for (size_t s = 0; s < uses.size();) {
     size_t e = s;
     while (e < uses.size() && uses[e][0] == uses[s][0] && uses[e][1] == uses[s][1]) ++e;
-    if (e - s == 2) {
-      const int a = find(uses[s][2]), b = find(uses[s + 1][2]);
-      if (a != b) parent[std::max(a, b)] = std::min(a, b);
-    }
+    if (e - s == 2) parts_of.unite(uses[s][2], uses[s + 1][2]);
     s = e;
   }
+  const auto find = [&](int t) { return parts_of.find(t); };
   std::vector<double> area(n, 0);
   for (int t = 0; t < n; ++t) {
     const Eigen::Vector3d a = vertices.row(tris[t][0]), b = vertices.row(tris[t][1]),
@@ -850,22 +870,10 @@ std::vector<Tri> simplify(const Vertices& vertices, const std::vector<float>& po
 }
 
 // --- Little-endian serialisation.
-constexpr char kMagic[8] = {'E', 'M', 'B', 'D', 'T', 'O', 'P', 'O'};
-constexpr uint32_t kVersion = 1;
-
-void putU32(std::ostream& out, uint32_t v) {
-  const char bytes[4] = {static_cast<char>(v & 0xff), static_cast<char>((v >> 8) & 0xff),
-                         static_cast<char>((v >> 16) & 0xff), static_cast<char>((v >> 24) & 0xff)};
-  out.write(bytes, 4);
-}
+constexpr FormatTag kTag{"EMBDTOPO", 1, "tracking topology"};
 
 uint32_t getU32(std::istream& in, const std::string& what, const char* field) {
-  unsigned char bytes[4];
-  if (!in.read(reinterpret_cast<char*>(bytes), 4)) {
-    throw Error(what + ": truncated tracking topology (reading " + field + ")");
-  }
-  return static_cast<uint32_t>(bytes[0]) | (static_cast<uint32_t>(bytes[1]) << 8) |
-         (static_cast<uint32_t>(bytes[2]) << 16) | (static_cast<uint32_t>(bytes[3]) << 24);
+  return readU32(in, what, kTag.name, field);
 }
 
 int getCount(std::istream& in, const std::string& what, const char* field, int limit) {
@@ -875,6 +883,65 @@ int getCount(std::istream& in, const std::string& what, const char* field, int l
                 " out of range [0, " + std::to_string(limit) + "]");
   }
   return v;
+}
+
+// Simplify, repair (collapses remove vertices), and aim again until the count is right:
+// the best of the attempts (meeting the body's bounds first, then nearest the target).
+std::vector<Tri> simplifyAndRepair(const Vertices& body_vertices,
+                                   const std::vector<const Vertices*>& example_ptrs,
+                                   const FullMesh& full, const std::vector<float>& positions,
+                                   const std::vector<unsigned>& indices, const MeshQuality& input,
+                                   const TrackingTopologyOptions& options) {
+  const int target = options.target_vertices;
+  int aim = target;
+  std::vector<Tri> best;
+  int best_count = -1;
+  bool best_meets = false;
+  for (int attempt = 0; attempt < 6; ++attempt) {
+    const size_t target_indices =
+        std::min(indices.size(), static_cast<size_t>(std::max(aim, 4)) * 6);
+    std::vector<Tri> simplified =
+        simplify(body_vertices, positions, indices, target_indices, input, options);
+    if (simplified.empty()) {
+      aim += 1 + target / 100;  // no manifold result near this target: try another
+      continue;
+    }
+    Repair repair(body_vertices, example_ptrs, full, options, simplified);
+    repair.run();
+    const int count = repair.vertexCount();
+    const bool meets = repair.worstScore() >= 0;  // the body's bounds hold
+    if (best_count < 0 || (meets && !best_meets) ||
+        (meets == best_meets && std::abs(count - target) < std::abs(best_count - target))) {
+      best = repair.triangles();
+      best_count = count;
+      best_meets = meets;
+    }
+    if (meets && std::abs(count - target) <= std::max(2, target / 100)) break;
+    aim += target - count;
+    if (!meets) aim += (attempt % 2 ? -1 : 1) * (1 + target / 200);  // another simplification
+  }
+  return best;
+}
+
+// Tracking vertices in increasing full-vertex order, triangles reindexed onto them.
+TrackingTopology compactTopology(const std::vector<Tri>& best, int nv) {
+  TrackingTopology topology;
+  topology.full_vertex_count = nv;
+  std::vector<int> index(nv, -1);
+  for (const Tri& t : best) {
+    for (const int v : t) index[v] = 0;
+  }
+  for (int v = 0; v < nv; ++v) {
+    if (index[v] == 0) {
+      index[v] = static_cast<int>(topology.full_vertex.size());
+      topology.full_vertex.push_back(v);
+    }
+  }
+  topology.triangles.resize(static_cast<int>(best.size()), 3);
+  for (int t = 0; t < static_cast<int>(best.size()); ++t) {
+    for (int k = 0; k < 3; ++k) topology.triangles(t, k) = index[best[t][k]];
+  }
+  return topology;
 }
 
 }  // namespace
@@ -971,85 +1038,30 @@ TrackingTopology buildTrackingTopology(const Vertices& body_vertices,
                 std::to_string(input.non_manifold_vertices) + " non-manifold vertices)");
   }
 
-  // Simplify, repair (collapses remove vertices), and aim again until the count is right.
-  const int target = options.target_vertices;
-  int aim = target;
-  std::vector<Tri> best;
-  int best_count = -1;
-  bool best_meets = false;
-  for (int attempt = 0; attempt < 6; ++attempt) {
-    const size_t target_indices =
-        std::min(indices.size(), static_cast<size_t>(std::max(aim, 4)) * 6);
-    std::vector<Tri> simplified =
-        simplify(body_vertices, positions, indices, target_indices, input, options);
-    if (simplified.empty()) {
-      aim += 1 + target / 100;  // no manifold result near this target: try another
-      continue;
-    }
-    Repair repair(body_vertices, example_ptrs, full, options, simplified);
-    repair.run();
-    const int count = repair.vertexCount();
-    const bool meets = repair.worstScore() >= 0;  // the body's bounds hold
-    if (best_count < 0 || (meets && !best_meets) ||
-        (meets == best_meets && std::abs(count - target) < std::abs(best_count - target))) {
-      best = repair.triangles();
-      best_count = count;
-      best_meets = meets;
-    }
-    if (meets && std::abs(count - target) <= std::max(2, target / 100)) break;
-    aim += target - count;
-    if (!meets) aim += (attempt % 2 ? -1 : 1) * (1 + target / 200);  // another simplification
-  }
-
+  const std::vector<Tri> best = simplifyAndRepair(body_vertices, example_ptrs, full, positions,
+                                                   indices, input, options);
   if (best.empty()) {
     throw Error("buildTrackingTopology: meshoptimizer gave no manifold mesh near " +
-                std::to_string(target) + " vertices");
+                std::to_string(options.target_vertices) + " vertices");
   }
 
-  // Compact: tracking vertices in increasing full-vertex order.
-  TrackingTopology topology;
-  topology.full_vertex_count = nv;
-  std::vector<int> index(nv, -1);
-  for (const Tri& t : best) {
-    for (const int v : t) index[v] = 0;
-  }
-  for (int v = 0; v < nv; ++v) {
-    if (index[v] == 0) {
-      index[v] = static_cast<int>(topology.full_vertex.size());
-      topology.full_vertex.push_back(v);
-    }
-  }
-  topology.triangles.resize(static_cast<int>(best.size()), 3);
-  for (int t = 0; t < static_cast<int>(best.size()); ++t) {
-    for (int k = 0; k < 3; ++k) topology.triangles(t, k) = index[best[t][k]];
-  }
-  return topology;
+  return compactTopology(best, nv);
 }
 
 void writeTopology(std::ostream& out, const TrackingTopology& topology) {
-  out.write(kMagic, sizeof(kMagic));
-  putU32(out, kVersion);
-  putU32(out, static_cast<uint32_t>(topology.full_vertex_count));
-  putU32(out, static_cast<uint32_t>(topology.full_vertex.size()));
-  putU32(out, static_cast<uint32_t>(topology.triangles.rows()));
-  for (const int v : topology.full_vertex) putU32(out, static_cast<uint32_t>(v));
+  writeTag(out, kTag);
+  writeU32(out, static_cast<uint32_t>(topology.full_vertex_count));
+  writeU32(out, static_cast<uint32_t>(topology.full_vertex.size()));
+  writeU32(out, static_cast<uint32_t>(topology.triangles.rows()));
+  for (const int v : topology.full_vertex) writeU32(out, static_cast<uint32_t>(v));
   for (int t = 0; t < topology.triangles.rows(); ++t) {
-    for (int k = 0; k < 3; ++k) putU32(out, static_cast<uint32_t>(topology.triangles(t, k)));
+    for (int k = 0; k < 3; ++k) writeU32(out, static_cast<uint32_t>(topology.triangles(t, k)));
   }
   if (!out) throw Error("writeTopology: write failed");
 }
 
 TrackingTopology readTopology(std::istream& in, const std::string& what) {
-  char magic[sizeof(kMagic)];
-  if (!in.read(magic, sizeof(magic))) throw Error(what + ": truncated tracking topology (magic)");
-  if (std::memcmp(magic, kMagic, sizeof(kMagic)) != 0) {
-    throw Error(what + ": not a tracking topology (bad magic)");
-  }
-  const uint32_t version = getU32(in, what, "version");
-  if (version != kVersion) {
-    throw Error(what + ": tracking topology version " + std::to_string(version) +
-                ", this build reads version " + std::to_string(kVersion));
-  }
+  readTag(in, kTag, what);
   constexpr int kLimit = 1 << 26;
   TrackingTopology topology;
   topology.full_vertex_count = getCount(in, what, "full vertex count", kLimit);
