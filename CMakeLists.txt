@@ -12,8 +12,13 @@ endif()
 option(EMBODY_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(EMBODY_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(EMBODY_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(EMBODY_BUILD_DISPLAY "Build the GLFW/OpenGL display library and the CLI's --display" ON)
+option(EMBODY_WERROR "Treat compiler warnings as errors" OFF)
 
 add_compile_options(-Wall -Wextra)
+if(EMBODY_WERROR)
+  add_compile_options(-Werror)
+endif()
 if(EMBODY_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
@@ -24,28 +29,18 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio video)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(meshoptimizer REQUIRED)
 find_package(CLI11 REQUIRED)
-find_package(glfw3 3.3 REQUIRED)
-find_package(OpenGL REQUIRED)
+if(EMBODY_BUILD_DISPLAY)
+  find_package(glfw3 3.3 REQUIRED)
+  find_package(OpenGL REQUIRED)
+endif()
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBCAMERA IMPORTED_TARGET libcamera)
 find_package(Threads REQUIRED)
 # CHOLMOD (SuiteSparse) for the Poisson rebuild's sparse Cholesky, linked privately to
-# embody_model; without it model/poisson.cc uses Eigen's SimplicialLLT. SuiteSparse >= 7
-# ships a CMake config; Debian's 5.x does not, so look for the header and libraries.
+# embody_model; without it model/poisson.cc uses Eigen's SimplicialLLT.
 option(EMBODY_WITH_CHOLMOD "Use CHOLMOD for the Poisson rebuild when it is found" ON)
 if(EMBODY_WITH_CHOLMOD)
-  find_package(CHOLMOD CONFIG QUIET)
-  if(NOT TARGET SuiteSparse::CHOLMOD)
-    find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
-    find_library(CHOLMOD_LIBRARY cholmod)
-    find_library(SUITESPARSE_CONFIG_LIBRARY suitesparseconfig)
-    if(CHOLMOD_INCLUDE_DIR AND CHOLMOD_LIBRARY AND SUITESPARSE_CONFIG_LIBRARY)
-      add_library(SuiteSparse::CHOLMOD INTERFACE IMPORTED)
-      target_include_directories(SuiteSparse::CHOLMOD INTERFACE ${CHOLMOD_INCLUDE_DIR})
-      target_link_libraries(SuiteSparse::CHOLMOD INTERFACE
-        ${CHOLMOD_LIBRARY} ${SUITESPARSE_CONFIG_LIBRARY})
-    endif()
-  endif()
+  include(cmake/embodyCholmod.cmake)
 endif()
 if(TARGET SuiteSparse::CHOLMOD)
   message(STATUS "Poisson rebuild: CHOLMOD")
@@ -53,19 +48,29 @@ else()
   message(STATUS "Poisson rebuild: CHOLMOD not found or disabled, using Eigen's SimplicialLLT")
 endif()
 
+# Installed layout: libraries in lib/, headers in include/embody/<folder>/ (so that
+# consumers include "core/mesh.h" as the tree does), the package in lib/cmake/embody/.
+include(GNUInstallDirs)
+set(EMBODY_INSTALL_INCLUDEDIR ${CMAKE_INSTALL_INCLUDEDIR}/embody)
+set(EMBODY_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/embody)
+
 include(cmake/embody.cmake)
 
 # Layers, bottom to top: core; body (MakeHuman assets) and model (the bilinear model) on
-# core; capture and display on core; tracker on model. synth is the synthetic world
-# (database, renderer, recordings) used by tools and tests; apps wires them.
+# core; capture, tracker and display (optional: EMBODY_BUILD_DISPLAY) on core. synth is
+# the synthetic world (database, renderer, recordings) used by tools and tests; apps
+# wires them.
 add_subdirectory(core)
 add_subdirectory(body)
 add_subdirectory(model)
 add_subdirectory(capture)
 add_subdirectory(tracker)
-add_subdirectory(display)
+if(EMBODY_BUILD_DISPLAY)
+  add_subdirectory(display)
+endif()
 add_subdirectory(synth)
 add_subdirectory(apps)
+include(cmake/embodyPackage.cmake)
 
 if(EMBODY_BUILD_TESTS)
   find_package(GTest REQUIRED)

@@ -1,17 +1,37 @@
-# One helper makes every embody library: embody_<folder>, headers included as
-# "folder/name.h" from the project root.
+# One helper makes every embody library: embody_<folder>, exported as embody::<folder>,
+# headers included as "folder/name.h" from the project root in the build tree and from
+# <prefix>/include/embody once installed.
 function(embody_add_library name)
   cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+  set(include_dirs $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${EMBODY_INSTALL_INCLUDEDIR}>)
   if(NOT ARG_SOURCES)  # header-only so far
     add_library(${name} INTERFACE)
-    target_include_directories(${name} INTERFACE ${PROJECT_SOURCE_DIR})
+    target_include_directories(${name} INTERFACE ${include_dirs})
     target_link_libraries(${name} INTERFACE ${ARG_PUBLIC_DEPS})
-    return()
+  else()
+    add_library(${name} STATIC ${ARG_SOURCES})
+    target_include_directories(${name} PUBLIC ${include_dirs})
+    target_link_libraries(${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+    target_compile_definitions(${name} PUBLIC EMBODY_VERSION="${PROJECT_VERSION}")
   endif()
-  add_library(${name} STATIC ${ARG_SOURCES})
-  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR})
-  target_link_libraries(${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
-  target_compile_definitions(${name} PUBLIC EMBODY_VERSION="${PROJECT_VERSION}")
+  string(REGEX REPLACE "^embody_" "" export_name ${name})
+  set_target_properties(${name} PROPERTIES EXPORT_NAME ${export_name})
+  add_library(embody::${export_name} ALIAS ${name})
+  embody_install_library(${name})
+endfunction()
+
+# Installs a library into the embody export set with its folder's public headers: every
+# *.h except internal.h and *_internal.h, which stay inside the library.
+function(embody_install_library name)
+  install(TARGETS ${name} EXPORT embodyTargets
+    ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    INCLUDES DESTINATION ${EMBODY_INSTALL_INCLUDEDIR})
+  get_filename_component(folder ${CMAKE_CURRENT_SOURCE_DIR} NAME)
+  install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/
+    DESTINATION ${EMBODY_INSTALL_INCLUDEDIR}/${folder}
+    FILES_MATCHING PATTERN "*.h"
+    PATTERN "internal.h" EXCLUDE
+    PATTERN "*_internal.h" EXCLUDE)
 endfunction()
 
 # One GoogleTest executable per area, registered as one ctest name.
