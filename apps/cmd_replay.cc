@@ -17,7 +17,7 @@
 #include "capture/frame_source.h"
 #include "capture/recording.h"
 #include "display/image_grid.h"
-#include "display/viewer.h"
+#include "display/viewer.h"  // Overlay; the Viewer itself only when EMBODY_HAVE_DISPLAY
 #include "core/error.h"
 #include "body/paths.h"
 #include "synth/render.h"
@@ -90,12 +90,19 @@ Command addReplayCommand(CLI::App& app) {
     if (!status.ok()) throw Error(status.message);
     const Recording& recording = *recordingOf(*source);
     const std::optional<TruthBody> truth = loadTruthBody(recording);
+#if EMBODY_HAVE_DISPLAY
     std::unique_ptr<Viewer> viewer;
     if (args->display) {
       std::string error;
       viewer = Viewer::open({"embody replay", recording.width, recording.height, true, false}, &error);
       if (!viewer) throw Error("cannot open a window: " + error);
     }
+#else
+    if (args->display) {
+      throw Error("--display: this embody was built without display support "
+                  "(EMBODY_BUILD_DISPLAY=OFF)");
+    }
+#endif
     if (!args->out.empty()) std::filesystem::create_directories(args->out);
 
     auto segmenter = createMixtureSegmenter();
@@ -155,10 +162,12 @@ Command addReplayCommand(CLI::App& app) {
       if (s == SilhouetteStatus::kOk) {
         overlays.insert(overlays.begin(), Overlay{silhouette.points_px, cv::Scalar(0, 255, 0), 2, true, false});
       }
+#if EMBODY_HAVE_DISPLAY
       if (viewer) {
         viewer->show(frame.image, overlays);
         if (viewer->closeRequested()) break;
       }
+#endif
       if (!args->out.empty() && frames % 10 == 0) {
         frame.image.copyTo(overlay);
         for (const Overlay& o : overlays) {
