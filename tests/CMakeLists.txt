@@ -7,7 +7,7 @@ target_compile_definitions(embody_test_support PRIVATE
 # One ctest name per area; the tests needing MakeHuman data skip when it is absent.
 foreach(area model capture tracker display synth)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*_test.cc)
-  if(sources)
+  if(sources AND TARGET embody_${area})  # no display area without EMBODY_BUILD_DISPLAY
     embody_add_test(${area} SOURCES ${sources}
       DEPS embody_${area} embody_test_support embody_synth embody_tracker nlohmann_json::nlohmann_json)
   endif()
@@ -39,3 +39,23 @@ set_tests_properties(apps_replay_missing_message PROPERTIES
   PASS_REGULAR_EXPRESSION "error: .*/nonexistent/clip.json")
 set_tests_properties(apps_version apps_replay_bundled apps_replay_missing apps_replay_missing_message
   PROPERTIES LABELS "apps;fast")
+
+# The installed package: installs this tree into a scratch prefix, then builds and runs a
+# consumer of find_package(embody) against it (tests/package/).
+set(package_targets embody_core embody_body embody_model embody_capture embody_tracker
+  embody_synth embody)
+if(TARGET embody_display)
+  list(APPEND package_targets embody_display)
+endif()
+list(JOIN package_targets "," package_targets)
+set(package_sanitize_flags "")
+if(EMBODY_SANITIZE)
+  set(package_sanitize_flags "-fsanitize=address,undefined")
+endif()
+add_test(NAME package COMMAND ${CMAKE_COMMAND}
+  -DEMBODY_BUILD=${PROJECT_BINARY_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package
+  -DTARGETS=${package_targets} -DRECORDING=${PROJECT_SOURCE_DIR}/recordings/walk_side.json
+  -DCXX=${CMAKE_CXX_COMPILER} -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+  -DSANITIZE_FLAGS=${package_sanitize_flags}
+  -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run_package_test.cmake)
+set_tests_properties(package PROPERTIES LABELS "package;slow")
