@@ -6,6 +6,9 @@
 #   EMBODY_CACHE  cache directory (default ~/.cache/embody)
 #   EMBODY_BUILD  build directory (default <repo>/build)
 #   EMBODY_SANITIZE=1  also build the ASan+UBSan tree in <build>-asan
+#   EMBODY_SHARED_DATA  the shared data (CMU motion capture, ANSUR; default
+#                       <repo>/../shared/data), used for the default database if present
+#   CI  when set (CI runs with CI=true), warnings are errors (-DEMBODY_WERROR=ON)
 # Finally it builds the default database and models once into <cache>/models (rebuilt
 # only when the model or synthetic-world sources change): 60 subjects, the last 10 held
 # out of training for `embody eval model`.
@@ -68,12 +71,14 @@ else
 fi
 
 step "Build ($build)"
-cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=Release > /dev/null
+werror=()
+[ -n "${CI:-}" ] && werror=(-DEMBODY_WERROR=ON)
+cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=Release "${werror[@]}" > /dev/null
 cmake --build "$build" -j"$(nproc)"
 if [ "${EMBODY_SANITIZE:-0}" = 1 ]; then
   step "Sanitizer build ($build-asan)"
   cmake -S "$repo" -B "$build-asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEMBODY_SANITIZE=ON \
-    -DEMBODY_BUILD_BENCH=OFF > /dev/null
+    -DEMBODY_BUILD_BENCH=OFF "${werror[@]}" > /dev/null
   cmake --build "$build-asan" -j"$(nproc)"
 fi
 
@@ -83,7 +88,10 @@ fi
 # reused (the sanitizer run reuses the release tree's).
 step "Default database and models ($cache/models)"
 models="$cache/models"
-mocap="$repo/../shared/data/mocap"
+# The binary finds the shared data by itself too (apps/shared_data.h); naming it here
+# keeps the recipe and the binary on the same directory wherever the build is.
+export EMBODY_SHARED_DATA=${EMBODY_SHARED_DATA:-$repo/../shared/data}
+mocap="$EMBODY_SHARED_DATA/mocap"
 poses=38
 [ -d "$mocap" ] && poses=78
 seed_flags="--shape seed-mean --pose-frame full --pose-space global-pca --rebuild-rigidity 0"
