@@ -1,5 +1,7 @@
 #include "core/mesh_geometry.h"
 
+#include <Eigen/Geometry>  // cross()
+
 #include <algorithm>
 #include <array>
 #include <cmath>
