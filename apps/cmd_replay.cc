@@ -19,7 +19,7 @@
 #include "core/error.h"
 #include "display/image_grid.h"
 #include "display/overlay.h"
-#include "display/viewer.h"
+#include "display/viewer.h"  // the Viewer only where EMBODY_HAVE_VIEWER
 #include "synth/truth_check.h"
 #include "tracker/pipeline.h"
 
@@ -108,6 +108,7 @@ int runReplay(const ReplayArgs& args) {
   if (!status.ok()) throw Error(status.message);
   const Recording& recording = *recordingOf(*source);
   TruthChecker truth(recording);
+#if EMBODY_HAVE_VIEWER
   std::unique_ptr<Viewer> viewer;
   if (args.display) {
     std::string error;
@@ -115,6 +116,11 @@ int runReplay(const ReplayArgs& args) {
                           &error);
     if (!viewer) throw Error("cannot open a window: " + error);
   }
+#else
+  if (args.display) {
+    throw Error("--display: this embody was built without the viewer (EMBODY_BUILD_DISPLAY=OFF)");
+  }
+#endif
   if (!args.out.empty()) std::filesystem::create_directories(args.out);
 
   PipelineOptions options;
@@ -127,10 +133,12 @@ int runReplay(const ReplayArgs& args) {
     const FrameTruth* frame_truth = frameTruthOf(*source);
     truth.check(f.frame.index, frame_truth, f.mask);
     const std::vector<Overlay> overlays = frameOverlays(f, frame_truth);
+#if EMBODY_HAVE_VIEWER
     if (viewer) {
       viewer->show(f.frame.image, overlays);
       if (viewer->closeRequested()) return false;
     }
+#endif
     if (!args.out.empty() && f.number % 10 == 0) {
       writeOverlayFrame(args.out, f, overlays, truth.renderedMask(), overlay, canvas);
     }
