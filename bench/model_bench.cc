@@ -109,14 +109,15 @@ void BM_Synthesize(benchmark::State& state) {
   const BilinearModel& m = model(state.range(0));
   embody::ShapeCoefficients x;
   embody::PoseCoefficients y;
-  Eigen::Isometry3d G;
-  m.project(data()->db.meshes[9][5], x, y, &G);
+  Eigen::Isometry3d world_from_body;
+  BilinearModel::Workspace workspace;
+  m.project(data()->db.meshes[9][5], workspace, x, y, &world_from_body);
   embody::Vertices out;
-  m.synthesize(x, y, G, out);
+  m.synthesize(x, y, world_from_body, workspace, out);
   int i = 0;
   for (auto _ : state) {
     y.y(i++ % y.y.size()) += 1e-3;
-    m.synthesize(x, y, G, out);
+    m.synthesize(x, y, world_from_body, workspace, out);
     benchmark::DoNotOptimize(out.data());
   }
   counters(state, m, state.range(0));
@@ -129,15 +130,16 @@ void BM_SynthesizeNewShape(benchmark::State& state) {
   const BilinearModel& m = model(state.range(0));
   embody::ShapeCoefficients x;
   embody::PoseCoefficients y;
-  Eigen::Isometry3d G;
-  m.project(data()->db.meshes[9][5], x, y, &G);
+  Eigen::Isometry3d world_from_body;
+  BilinearModel::Workspace workspace;
+  m.project(data()->db.meshes[9][5], workspace, x, y, &world_from_body);
   embody::Vertices out;
-  m.synthesize(x, y, G, out);
+  m.synthesize(x, y, world_from_body, workspace, out);
   int i = 0;
   for (auto _ : state) {
     y.y(i % y.y.size()) += 1e-3;
     x.x(i++ % x.x.size()) += 1e-3;
-    m.synthesize(x, y, G, out);
+    m.synthesize(x, y, world_from_body, workspace, out);
     benchmark::DoNotOptimize(out.data());
   }
   counters(state, m, state.range(0));
@@ -150,10 +152,11 @@ void BM_Project(benchmark::State& state) {
   const BilinearModel& m = model(state.range(0));
   embody::ShapeCoefficients x;
   embody::PoseCoefficients y;
-  Eigen::Isometry3d G;
+  Eigen::Isometry3d world_from_body;
+  BilinearModel::Workspace workspace;
   int iterations = 0, calls = 0;
   for (auto _ : state) {
-    iterations += m.project(data()->db.meshes[9][7], x, y, &G);
+    iterations += m.project(data()->db.meshes[9][7], workspace, x, y, &world_from_body).iterations;
     ++calls;
   }
   counters(state, m, state.range(0));
@@ -167,9 +170,10 @@ void BM_ProjectPose(benchmark::State& state) {
   const BilinearModel& m = model(0);
   embody::ShapeCoefficients x;
   embody::PoseCoefficients y;
-  m.projectShape(data()->db.meshes[9][0], m.restPose(), x);
+  BilinearModel::Workspace workspace;
+  m.projectShape(data()->db.meshes[9][0], m.restPose(), workspace, x);
   for (auto _ : state) {
-    m.projectPose(data()->db.meshes[9][7], x, y);
+    m.projectPose(data()->db.meshes[9][7], x, workspace, y);
     benchmark::DoNotOptimize(y.y.data());
   }
   counters(state, m, 0);

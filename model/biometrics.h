@@ -62,19 +62,14 @@ struct TrackingLandmarks {
 //    plane is lowered in 5 mm steps, by at most 10 cm, as measureBody does.
 //  - hip: at the y of the lowest-z vertex of the torso-and-legs part below the navel's
 //    plane, between the crotch and the navel (measureBody searches from the knees within
-//    the hip joints' width; the buttocks' most posterior point was 6-13 cm above the
-//    crotch on 60 random adult shapes). The hull of every loop whose part holds the
+//    the hip joints' width; docs/experiments.md has where the buttocks' most posterior
+//    point was found). The hull of every loop whose part holds the
 //    crotch or a foot: hands hanging beside the thighs are left out, and so are breasts
 //    or a belly hanging down to that level as loops of their own (measureBody counts
 //    those as torso).
-// Against measureBody on the full body (60 random adults; tests/model/biometrics_test.cc
-// prints its bodies' figures): height 0-2.5 mm less (the decimation may drop the crown's
-// or a sole's outermost vertex); weight 1.2-2.0 % less, because the tracking triangles
-// cut chords through a mostly convex body; girths within 1.1 cm, the chest's below
-// (the nipple, the bust's front point, is not a tracking vertex). At MakeHuman's corners
-// (weight 1 with height 0) the chest can differ by 1.6 cm, where the decimated armpit
-// sits lower and the plane has to move down further, and the hip by 10 cm for an old,
-// short, heavy woman with big breasts hanging to the buttocks' level (see above).
+// The tracking mesh is a decimation of the full body, so the figures run slightly below
+// measureBody's (a dropped crown or sole vertex; chords through a convex body; the
+// nipple is not a tracking vertex); docs/experiments.md has the comparison.
 // Throws embody::Error on an empty mesh, an index or landmark out of range, a non-finite
 // vertex, landmarks in the wrong order (the nipples must be above the navel, the navel
 // above the crotch: landmarks of another topology), or a mesh that capping cannot close

@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "body/body.h"
@@ -109,12 +110,13 @@ Vertices skinnedSubject(const Database& db, int j,
 }
 
 double reconstructionMm(const BilinearModel& model, const Vertices& mesh) {
+  BilinearModel::Workspace ws;
   ShapeCoefficients x;
   PoseCoefficients y;
   Eigen::Isometry3d G;
-  model.project(mesh, x, y, &G);
+  model.project(mesh, ws, x, y, &G);
   Vertices out;
-  model.synthesize(x, y, G, out);
+  model.synthesize(x, y, G, ws, out);
   return meanErrorMm(out, mesh);
 }
 
@@ -122,19 +124,21 @@ double reconstructionMm(const BilinearModel& model, const Vertices& mesh) {
 // in a's bone rotations; also the vertex-offset baseline b_rest + (a_p - a_rest).
 void transferMm(const BilinearModel& model, const Database& db, int a, int b, int p,
                 double& model_mm, double& offset_mm) {
+  BilinearModel::Workspace ws;
   ShapeCoefficients xa, xb;
   PoseCoefficients ya, yb;
   Eigen::Isometry3d G;
-  model.project(db.meshes[b][0], xb, yb);
-  model.project(db.meshes[a][p], xa, ya, &G);
+  model.project(db.meshes[b][0], ws, xb, yb);
+  model.project(db.meshes[a][p], ws, xa, ya, &G);
   Vertices out;
-  model.synthesize(xb, ya, G, out);
+  model.synthesize(xb, ya, G, ws, out);
   const Vertices truth = skinnedSubject(db, b, db.poses[a][p]);
   model_mm = meanErrorMm(out, truth);
   offset_mm = meanErrorMm(db.meshes[b][0] + (db.meshes[a][p] - db.meshes[a][0]), truth);
 }
 
 TEST(BilinearModelTest, TrainingMeshProjectsAndRebuilds) {
+  BilinearModel::Workspace ws;
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   const BilinearModel& model = w.model;
@@ -147,10 +151,11 @@ TEST(BilinearModelTest, TrainingMeshProjectsAndRebuilds) {
     ShapeCoefficients x;
     PoseCoefficients y;
     Eigen::Isometry3d G;
-    const int iterations = model.project(w.db.meshes[2][p], x, y, &G);
-    EXPECT_LT(iterations, 30) << w.db.header.pose_names[p];
+    const ProjectionResult projection = model.project(w.db.meshes[2][p], ws, x, y, &G);
+    EXPECT_TRUE(projection.converged);
+    EXPECT_LT(projection.iterations, 30) << w.db.header.pose_names[p];
     Vertices out;
-    model.synthesize(x, y, G, out);
+    model.synthesize(x, y, G, ws, out);
     EXPECT_LT(meanErrorMm(out, w.db.meshes[2][p]), 5.0) << w.db.header.pose_names[p];
     // The translation is the mesh's mean vertex.
     EXPECT_LT((out.colwise().mean() - w.db.meshes[2][p].colwise().mean()).norm(), 1e-9);
@@ -160,6 +165,7 @@ TEST(BilinearModelTest, TrainingMeshProjectsAndRebuilds) {
 }
 
 TEST(BilinearModelTest, RestPoseIsInThePoseSpace) {
+  BilinearModel::Workspace ws;
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   const BilinearModel& model = w.model;
@@ -167,14 +173,14 @@ TEST(BilinearModelTest, RestPoseIsInThePoseSpace) {
   EXPECT_TRUE(model.meanShape().x.isZero());
   EXPECT_EQ(model.restPose().y.size(), model.poseComponentCount());
   Vertices out;
-  model.synthesize(model.meanShape(), model.restPose(), out);
+  model.synthesize(model.meanShape(), model.restPose(), ws, out);
   // The template is the training subjects' mean rest mesh.
   EXPECT_LT(meanErrorMm(out, model.templateVertices()), 4.0);
   // A subject's own rest mesh from its shape alone.
   for (int j : {0, kHeldOut}) {
     ShapeCoefficients x;
-    model.projectShape(w.db.meshes[j][0], model.restPose(), x);
-    model.synthesize(x, model.restPose(), out);
+    model.projectShape(w.db.meshes[j][0], model.restPose(), ws, x);
+    model.synthesize(x, model.restPose(), ws, out);
     EXPECT_LT(meanErrorMm(out, w.db.meshes[j][0]), j == kHeldOut ? 6.0 : 1.0) << "subject " << j;
   }
 }
@@ -200,6 +206,7 @@ TEST(BilinearModelTest, ShapeAndPoseSeparate) {
 }
 
 TEST(BilinearModelTest, MissingPairsDegradeGracefully) {
+  BilinearModel::Workspace ws;
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   Database dropped = w.dropped;
@@ -225,9 +232,9 @@ TEST(BilinearModelTest, MissingPairsDegradeGracefully) {
   // its true rest mesh better than the shape space fits a subject it never saw.
   const auto restMm = [&](int subject) {
     ShapeCoefficients x;
-    model.projectShape(w.db.meshes[subject][0], model.restPose(), x);
+    model.projectShape(w.db.meshes[subject][0], model.restPose(), ws, x);
     Vertices out;
-    model.synthesize(x, model.restPose(), out);
+    model.synthesize(x, model.restPose(), ws, out);
     return meanErrorMm(out, w.db.meshes[subject][0]);
   };
   const double rest_mm = restMm(2), unseen_mm = restMm(kHeldOut);
@@ -241,6 +248,7 @@ TEST(BilinearModelTest, MissingPairsDegradeGracefully) {
 }
 
 TEST(BilinearModelTest, EveryVariantLearnsAndSynthesizes) {
+  BilinearModel::Workspace ws;
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   for (ShapeDefinition sd : {ShapeDefinition::kSeedMean, ShapeDefinition::kReferencePose}) {
@@ -264,7 +272,7 @@ TEST(BilinearModelTest, EveryVariantLearnsAndSynthesizes) {
         const BilinearModel model = BilinearModel::learn(w.db, o, w.train);
         EXPECT_EQ(model.partCount() == 1, ps == PoseSpace::kGlobalPca) << name;
         Vertices out;
-        model.synthesize(model.meanShape(), model.restPose(), out);
+        model.synthesize(model.meanShape(), model.restPose(), ws, out);
         ASSERT_TRUE(out.allFinite()) << name;
         EXPECT_LT(meanErrorMm(out, model.templateVertices()), 15.0) << name;
         // A training mesh rebuilds (the global PCA keeps 40 of 84 samples' dimensions).
@@ -277,6 +285,7 @@ TEST(BilinearModelTest, EveryVariantLearnsAndSynthesizes) {
 }
 
 TEST(BilinearModelTest, SaveLoadRoundTripIsExact) {
+  BilinearModel::Workspace ws;
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   const fs::path file = testing::scratchDir() / "model.embodymd";
@@ -295,14 +304,14 @@ TEST(BilinearModelTest, SaveLoadRoundTripIsExact) {
   ShapeCoefficients x;
   PoseCoefficients y;
   Eigen::Isometry3d G;
-  w.model.project(w.db.meshes[4][5], x, y, &G);
+  w.model.project(w.db.meshes[4][5], ws, x, y, &G);
   Vertices a, b;
-  w.model.synthesize(x, y, G, a);
-  loaded.synthesize(x, y, G, b);
+  w.model.synthesize(x, y, G, ws, a);
+  loaded.synthesize(x, y, G, ws, b);
   EXPECT_EQ(a, b);  // bit-identical
   ShapeCoefficients x2;
   PoseCoefficients y2;
-  loaded.project(w.db.meshes[4][5], x2, y2);
+  loaded.project(w.db.meshes[4][5], ws, x2, y2);
   EXPECT_EQ(x.x, x2.x);
   EXPECT_EQ(y.y, y2.y);
   // The measurement regressor (the database has every subject's measurements).
@@ -361,6 +370,7 @@ TEST(BilinearModelTest, BadModelFilesGiveClearErrors) {
 }
 
 TEST(BilinearModelTest, WrongTopologyMeshIsRejected) {
+  BilinearModel::Workspace ws;
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   const int V = w.model.vertexCount();
@@ -368,21 +378,21 @@ TEST(BilinearModelTest, WrongTopologyMeshIsRejected) {
   ShapeCoefficients x;
   PoseCoefficients y;
   try {
-    w.model.project(wrong, x, y);
+    w.model.project(wrong, ws, x, y);
     ADD_FAILURE() << "no error";
   } catch (const Error& e) {
     const std::string message = e.what();
     EXPECT_NE(message.find(std::to_string(V + 5)), std::string::npos) << message;
     EXPECT_NE(message.find(std::to_string(V)), std::string::npos) << message;
   }
-  EXPECT_THROW(w.model.projectShape(wrong, w.model.restPose(), x), Error);
-  EXPECT_THROW(w.model.projectPose(wrong, w.model.meanShape(), y), Error);
+  EXPECT_THROW(w.model.projectShape(wrong, w.model.restPose(), ws, x), Error);
+  EXPECT_THROW(w.model.projectPose(wrong, w.model.meanShape(), ws, y), Error);
   Vertices out;
   EXPECT_THROW(
-      w.model.synthesize(w.model.meanShape(), PoseCoefficients{Eigen::VectorXd::Zero(3)}, out),
+      w.model.synthesize(w.model.meanShape(), PoseCoefficients{Eigen::VectorXd::Zero(3)}, ws, out),
       Error);
   EXPECT_THROW(
-      w.model.synthesize(ShapeCoefficients{Eigen::VectorXd::Zero(99)}, w.model.restPose(), out),
+      w.model.synthesize(ShapeCoefficients{Eigen::VectorXd::Zero(99)}, w.model.restPose(), ws, out),
       Error);
 }
 
@@ -416,15 +426,16 @@ TEST(BilinearModelTest, BadDatabasesAndOptionsAreRejected) {
 }
 
 TEST(BilinearModelTest, SynthesizeAllocatesNothingAfterTheFirstCall) {
+  BilinearModel::Workspace ws;
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   const BilinearModel& model = w.model;
   ShapeCoefficients x;
   PoseCoefficients y;
   Eigen::Isometry3d G;
-  model.project(w.db.meshes[5][4], x, y, &G);
+  model.project(w.db.meshes[5][4], ws, x, y, &G);
   Vertices out;
-  model.synthesize(x, y, G, out);
+  model.synthesize(x, y, G, ws, out);
   const double* data = out.data();
 #ifdef EMBODY_COUNT_ALLOCATIONS
   g_allocations = 0;
@@ -433,8 +444,8 @@ TEST(BilinearModelTest, SynthesizeAllocatesNothingAfterTheFirstCall) {
   for (int i = 0; i < 5; ++i) {
     y.y(i) += 0.01;               // a new pose
     x.x(i % x.x.size()) += 0.01;  // and a new shape
-    model.synthesize(x, y, G, out);
-    model.synthesize(x, y, out);  // the same shape again: cached
+    model.synthesize(x, y, G, ws, out);
+    model.synthesize(x, y, ws, out);  // the same shape again: cached
   }
 #ifdef EMBODY_COUNT_ALLOCATIONS
   g_count_allocations = false;
@@ -447,24 +458,92 @@ TEST(BilinearModelTest, SynthesizeAllocatesNothingAfterTheFirstCall) {
 // The last two shapes stay cached: synthesising or projecting another body in between
 // leaves a known body's synthesis bit-identical (and a stale cache would not be).
 TEST(BilinearModelTest, TwoBodiesAlternateWithoutStaleShapes) {
+  BilinearModel::Workspace ws;
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   const BilinearModel& model = w.model;
   ShapeCoefficients xa, xb, xc;
   PoseCoefficients ya, yb, yc;
-  model.project(w.db.meshes[1][3], xa, ya);
-  model.project(w.db.meshes[2][3], xb, yb);
+  model.project(w.db.meshes[1][3], ws, xa, ya);
+  model.project(w.db.meshes[2][3], ws, xb, yb);
   Vertices a, b, again;
-  model.synthesize(xa, ya, a);
-  model.synthesize(xb, ya, b);
+  model.synthesize(xa, ya, ws, a);
+  model.synthesize(xb, ya, ws, b);
   EXPECT_GT(meanErrorMm(a, b), 1.0);  // different bodies
-  model.synthesize(xa, ya, again);
+  model.synthesize(xa, ya, ws, again);
   EXPECT_EQ(again, a);
-  model.project(w.db.meshes[3][4], xc, yc);  // a third body, many intermediate shapes
-  model.synthesize(xb, ya, again);
+  model.project(w.db.meshes[3][4], ws, xc, yc);  // a third body, many intermediate shapes
+  model.synthesize(xb, ya, ws, again);
   EXPECT_EQ(again, b);
-  model.synthesize(xa, ya, again);
+  model.synthesize(xa, ya, ws, again);
   EXPECT_EQ(again, a);
+}
+
+// One model shared by two threads, each with its own workspace, synthesising and
+// projecting at once: every result equals the single-threaded one exactly.
+TEST(BilinearModelTest, ThreadsShareOneModelWithTheirOwnWorkspaces) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const BilinearModel& model = w.model;
+  struct Job {
+    int subject, pose;
+    ShapeCoefficients x;
+    PoseCoefficients y;
+    Eigen::Isometry3d world_from_body;
+    std::vector<Vertices> meshes;
+  };
+  const auto run = [&](Job& job) {
+    BilinearModel::Workspace ws;
+    model.project(w.db.meshes[job.subject][job.pose], ws, job.x, job.y, &job.world_from_body);
+    Vertices out;
+    PoseCoefficients y = job.y;
+    for (int i = 0; i < 20; ++i) {
+      y.y(i % y.y.size()) += 0.01;  // a new pose of the known body each call
+      model.synthesize(job.x, y, job.world_from_body, ws, out);
+      job.meshes.push_back(out);
+    }
+  };
+  Job single[2] = {{1, 3, {}, {}, {}, {}}, {2, 5, {}, {}, {}, {}}};
+  Job parallel[2] = {{1, 3, {}, {}, {}, {}}, {2, 5, {}, {}, {}, {}}};
+  for (Job& job : single) run(job);
+  std::thread other([&] { run(parallel[1]); });
+  run(parallel[0]);
+  other.join();
+  for (int t = 0; t < 2; ++t) {
+    EXPECT_EQ(parallel[t].x.x, single[t].x.x);
+    EXPECT_EQ(parallel[t].y.y, single[t].y.y);
+    ASSERT_EQ(parallel[t].meshes.size(), single[t].meshes.size());
+    for (size_t i = 0; i < single[t].meshes.size(); ++i) {
+      EXPECT_EQ(parallel[t].meshes[i], single[t].meshes[i]) << "thread " << t << ", call " << i;
+    }
+  }
+}
+
+TEST(BilinearModelTest, ProjectionOptionsAreCheckedAndTheResultSaysWhetherItConverged) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  BilinearModel::Workspace ws;
+  ShapeCoefficients x;
+  PoseCoefficients y;
+  ProjectionOptions bad;
+  bad.max_iterations = 0;
+  EXPECT_THROW(bad.Check(), Error);
+  EXPECT_THROW(w.model.project(w.db.meshes[2][3], ws, x, y, nullptr, bad), Error);
+  bad = {};
+  bad.tolerance = -1;
+  EXPECT_THROW(bad.Check(), Error);
+  ProjectionOptions one;
+  one.max_iterations = 1;
+  const ProjectionResult short_run = w.model.project(w.db.meshes[2][3], ws, x, y, nullptr, one);
+  EXPECT_EQ(short_run.iterations, 1);
+  EXPECT_FALSE(short_run.converged);
+  EXPECT_GT(short_run.last_change, one.tolerance);
+  const ProjectionResult full = w.model.project(w.db.meshes[2][3], ws, x, y);
+  EXPECT_TRUE(full.converged);
+  EXPECT_LT(full.last_change, ProjectionOptions{}.tolerance);
+  const ProjectionResult shape = w.model.projectShape(w.db.meshes[2][0], w.model.restPose(), ws, x);
+  EXPECT_TRUE(shape.converged);
+  EXPECT_GE(shape.iterations, 1);
 }
 
 TEST(BilinearModelTest, MarkersAreWhereTheyShouldBe) {
