@@ -1,5 +1,7 @@
 #include "core/mesh_geometry.h"
 
+#include <Eigen/Geometry>  // Vector3d::cross (declared by Eigen/Core, defined here)
+
 #include <algorithm>
 #include <array>
 #include <cmath>
