@@ -330,6 +330,7 @@ void ModelState::synthesizeBody(Scratch& ws, const Eigen::VectorXd& x, const Eig
       composeMap(st, k, p, ws.maps[k]);
     }
   }
+  const std::lock_guard<std::mutex> lock(poisson_mutex);
   poisson->solve(ws.maps, out);
 }
 

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -107,6 +108,9 @@ struct ModelState {
   std::unique_ptr<PoissonRebuild> poisson;
   Eigen::VectorXd shape_w2, pose_w2;  // squared PCA weights per parameter
   uint64_t id = 0;                    // unique per buildDerived(): a Scratch's cache key
+  // PoissonRebuild::solve keeps its scratch inside the object (model/poisson.h), so the
+  // solve alone is serialised between threads.
+  mutable std::mutex poisson_mutex;
   Eigen::Index max_part_rows = 0;
 
   int F() const { return static_cast<int>(triangles.rows()); }

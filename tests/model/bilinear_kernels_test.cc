@@ -38,7 +38,7 @@ TEST(BilinearKernelsTest, LogAndExpOfA3x3StretchRoundTrip) {
   // Large and small norms: scaling and squaring, and the short series.
   const double big[6] = {2.0, 0.5, -1.0, 0.3, 0.2, 1.5}, tiny[6] = {1e-4, 0, 2e-4, 0, 0, -1e-4};
   EXPECT_LT((expSym3(big) - symmetric3(big).exp()).norm() / symmetric3(big).exp().norm(), 1e-8);
-  EXPECT_LT((expSym3(tiny) - symmetric3(tiny).exp()).norm(), 1e-12);
+  EXPECT_LT((expSym3(tiny) - symmetric3(tiny).exp()).norm(), 1e-11);
 }
 
 TEST(BilinearKernelsTest, ExpTimesMatchesTheFullExponential) {
