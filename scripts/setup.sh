@@ -24,7 +24,8 @@ integrity='sha512-wIXbgAjbcmkgcPaMiqynSKYMcz8QR5a7lBSJKY/20BOhIxh5X2hYabJTdhB+Dx
 packages=(cmake g++ make pkg-config git openssl ca-certificates
   libeigen3-dev libopencv-dev libglfw3-dev libgl1-mesa-dev libgl1-mesa-dri libcamera-dev
   linux-libc-dev libsuitesparse-dev libmeshoptimizer-dev libcli11-dev nlohmann-json3-dev
-  libspdlog-dev libgtest-dev libgmock-dev libbenchmark-dev xvfb xauth ffmpeg python3)
+  libspdlog-dev libgtest-dev libgmock-dev libbenchmark-dev xvfb xauth ffmpeg python3
+  clang-format)
 
 step() { printf '\n== %s\n' "$*"; }
 
@@ -96,7 +97,7 @@ poses=38
 [ -d "$mocap" ] && poses=78
 seed_flags="--shape seed-mean --pose-frame full --pose-space global-pca --rebuild-rigidity 0"
 recipe="database --subjects 60 --poses $poses --seed 1; train --hold-out 10; seed: $seed_flags"
-key=$( (cd "$repo" && { find model synth -type f \( -name '*.cc' -o -name '*.h' \); \
+key=$( (cd "$repo" && { find core body model synth -type f \( -name '*.cc' -o -name '*.h' \); \
           echo apps/cmd_database.cc; echo apps/cmd_train.cc; } | sort | xargs sha1sum;
         echo "$recipe") | sha1sum | cut -d' ' -f1)
 if [ -f "$models/key" ] && [ "$(cat "$models/key")" = "$key" ] && [ -f "$models/default.embodymd" ] \
