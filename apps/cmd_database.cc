@@ -1,23 +1,26 @@
 // `embody database`: synthesise a registered database (synth/database_builder.h).
-#include <nlohmann/json.hpp>
-
 #include <cstdio>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
 #include "apps/progress.h"
 #include "apps/shared_data.h"
-#include "model/database.h"
 #include "body/paths.h"
+#include "model/database.h"
 #include "synth/database_builder.h"
 
 namespace embody::apps {
 namespace {
 
 nlohmann::json statsJson(const PopulationStats& s) {
-  auto one = [](const MeasureStats& m) { return nlohmann::json{{"mean", m.mean}, {"sd", m.sd}, {"n", m.count}}; };
-  return {{"stature_m", one(s.stature_m)},         {"weight_kg", one(s.weight_kg)},
-          {"chest_girth_m", one(s.chest_girth_m)}, {"waist_girth_m", one(s.waist_girth_m)},
+  auto one = [](const MeasureStats& m) {
+    return nlohmann::json{{"mean", m.mean}, {"sd", m.sd}, {"n", m.count}};
+  };
+  return {{"stature_m", one(s.stature_m)},
+          {"weight_kg", one(s.weight_kg)},
+          {"chest_girth_m", one(s.chest_girth_m)},
+          {"waist_girth_m", one(s.waist_girth_m)},
           {"hip_girth_m", one(s.hip_girth_m)}};
 }
 
@@ -38,7 +41,8 @@ void printStatsTable(const char* title, const PopulationStats& ours, const Popul
 }  // namespace
 
 Command addDatabaseCommand(CLI::App& app) {
-  auto* sub = app.add_subcommand("database", "Synthesise a registered database of N subjects x M poses");
+  auto* sub =
+      app.add_subcommand("database", "Synthesise a registered database of N subjects x M poses");
   struct Args {
     DatabaseOptions options;
     std::string out;
@@ -48,21 +52,38 @@ Command addDatabaseCommand(CLI::App& app) {
     bool quiet = false;
   };
   auto args = std::make_shared<Args>();
-  sub->add_option("--subjects", args->options.subjects, "Number of subjects")->capture_default_str();
+  sub->add_option("--subjects", args->options.subjects, "Number of subjects")
+      ->capture_default_str();
   sub->add_option("--poses", args->options.poses,
-                  "Number of poses: rest, the 37 MakeHuman poses, then CMU frames")->capture_default_str();
-  sub->add_option("--seed", args->options.seed, "Random seed (the database is a function of it)")->capture_default_str();
+                  "Number of poses: rest, the 37 MakeHuman poses, then CMU frames")
+      ->capture_default_str();
+  sub->add_option("--seed", args->options.seed, "Random seed (the database is a function of it)")
+      ->capture_default_str();
   sub->add_option("--out", args->out, "Output file (.embodydb)")->required();
-  sub->add_option("--drop", args->options.drop_fraction, "Fraction of (subject, pose) pairs to leave out")->capture_default_str();
-  sub->add_option("--jitter-deg", args->options.pose_jitter_deg, "Per-subject joint variation, s.d. in degrees")->capture_default_str();
-  sub->add_flag("--full-resolution", args->options.full_resolution, "Store the 13380-vertex body, not the tracking mesh");
-  sub->add_option("--tracking-vertices", args->options.topology.target_vertices, "Vertices of the tracking mesh")->capture_default_str();
-  sub->add_option("--ansur", args->ansur, "ANSUR II directory (empty: compiled-in statistics)")->capture_default_str();
-  sub->add_option("--mocap", args->mocap, "Directory of CMU BVH clips to sample poses from")->capture_default_str();
-  sub->add_option("--frames-per-clip", args->options.frames_per_clip, "Frames sampled from each clip")->capture_default_str();
-  sub->add_option("--held-out-clip", args->options.held_out_clip, "Clip never used (novel-pose tests)")->capture_default_str();
+  sub->add_option("--drop", args->options.drop_fraction,
+                  "Fraction of (subject, pose) pairs to leave out")
+      ->capture_default_str();
+  sub->add_option("--jitter-deg", args->options.pose_jitter_deg,
+                  "Per-subject joint variation, s.d. in degrees")
+      ->capture_default_str();
+  sub->add_flag("--full-resolution", args->options.full_resolution,
+                "Store the 13380-vertex body, not the tracking mesh");
+  sub->add_option("--tracking-vertices", args->options.topology.target_vertices,
+                  "Vertices of the tracking mesh")
+      ->capture_default_str();
+  sub->add_option("--ansur", args->ansur, "ANSUR II directory (empty: compiled-in statistics)")
+      ->capture_default_str();
+  sub->add_option("--mocap", args->mocap, "Directory of CMU BVH clips to sample poses from")
+      ->capture_default_str();
+  sub->add_option("--frames-per-clip", args->options.frames_per_clip,
+                  "Frames sampled from each clip")
+      ->capture_default_str();
+  sub->add_option("--held-out-clip", args->options.held_out_clip,
+                  "Clip never used (novel-pose tests)")
+      ->capture_default_str();
   sub->add_flag("--stats-json", args->stats_json,
-                "Print the population's stature/weight/girth means and s.d. next to ANSUR II's as JSON (last line)");
+                "Print the population's stature/weight/girth means and s.d. next to ANSUR II's as "
+                "JSON (last line)");
   sub->add_flag("--quiet", args->quiet, "No progress bar");
   Command command;
   command.app = sub;
@@ -72,12 +93,14 @@ Command addDatabaseCommand(CLI::App& app) {
     options.population.ansur_dir = existingOrEmpty(args->ansur);
     options.mocap_dir = existingOrEmpty(args->mocap);
     ProgressBar bar(!args->quiet);
-    const DatabaseReport report = buildDatabase(data, options, args->out,
+    const DatabaseReport report = buildDatabase(
+        data, options, args->out,
         [&](const char* stage, int done, int total) { bar.update(stage, done, total); });
     const auto bytes = std::filesystem::file_size(args->out);
-    std::printf("wrote %s: %d subjects x %d poses, %d meshes, %.1f MB; population %.1f s, meshes %.1f s\n",
-                args->out.c_str(), options.subjects, options.poses, report.pairs, bytes / 1e6,
-                report.population_seconds, report.meshes_seconds);
+    std::printf(
+        "wrote %s: %d subjects x %d poses, %d meshes, %.1f MB; population %.1f s, meshes %.1f s\n",
+        args->out.c_str(), options.subjects, options.poses, report.pairs, bytes / 1e6,
+        report.population_seconds, report.meshes_seconds);
     std::printf("population source: %s\n", options.population.ansur_dir.empty()
                                                ? "ANSUR II summary statistics (compiled in)"
                                                : options.population.ansur_dir.c_str());
@@ -88,7 +111,8 @@ Command addDatabaseCommand(CLI::App& app) {
                                         ? ansurSummary(male)
                                         : statsOf(readAnsur(options.population.ansur_dir), male);
       if (!args->stats_json) printStatsTable(male ? "men  " : "women", ours, ansur);
-      stats[male ? "male" : "female"] = {{"synthetic", statsJson(ours)}, {"ansur", statsJson(ansur)}};
+      stats[male ? "male" : "female"] = {{"synthetic", statsJson(ours)},
+                                         {"ansur", statsJson(ansur)}};
     }
     if (args->stats_json) std::printf("%s\n", stats.dump().c_str());
     return 0;

@@ -2,22 +2,21 @@
 // model on subjects held out of its training (synth/model_evaluation.h), next to the
 // seed's formulation; `--variants` trains every variant on the same subjects and prints
 // the table of README.md.
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
+#include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
 #include "apps/progress.h"
 #include "apps/shared_data.h"
-#include "model/bilinear_model.h"
-#include "model/database.h"
-#include "core/error.h"
 #include "body/makehuman.h"
 #include "body/paths.h"
+#include "core/error.h"
+#include "model/bilinear_model.h"
+#include "model/database.h"
 #include "synth/default_models.h"
 #include "synth/model_evaluation.h"
 
@@ -33,8 +32,9 @@ nlohmann::json errorsJson(const ModelEvaluation& e) {
 
 nlohmann::json biometricsJson(const BiometricErrors& b) {
   if (b.subjects == 0) return nullptr;
-  return {{"height_cm_mae", b.height_cm}, {"weight_kg_mae", b.weight_kg}, {"chest_cm_mae", b.chest_cm},
-          {"waist_cm_mae", b.waist_cm},   {"hip_cm_mae", b.hip_cm},       {"subjects", b.subjects}};
+  return {{"height_cm_mae", b.height_cm}, {"weight_kg_mae", b.weight_kg},
+          {"chest_cm_mae", b.chest_cm},   {"waist_cm_mae", b.waist_cm},
+          {"hip_cm_mae", b.hip_cm},       {"subjects", b.subjects}};
 }
 
 // The better of the two ways, per measure (a way that did not run does not count).
@@ -47,8 +47,8 @@ nlohmann::json statsJson(const ErrorStats& s) {
 }
 
 std::string variantName(const BilinearOptions& o) {
-  return std::string(shapeDefinitionName(o.shape_definition)) + " / " + poseFrameName(o.pose_frame) + " / " +
-         poseSpaceName(o.pose_space);
+  return std::string(shapeDefinitionName(o.shape_definition)) + " / " +
+         poseFrameName(o.pose_frame) + " / " + poseSpaceName(o.pose_space);
 }
 
 // One row of the variant table, as JSON: the four errors with their 95th percentiles.
@@ -56,16 +56,17 @@ nlohmann::json rowJson(const std::string& name, const ModelEvaluation& e, bool i
   nlohmann::json row = errorsJson(e);
   row["variant"] = name;
   row["default"] = is_default;
-  row["p95_mm"] = {e.reconstruction_seen.p95_mm, e.transfer_seen.p95_mm, e.reconstruction_novel.p95_mm,
-                   e.transfer_novel.p95_mm};
+  row["p95_mm"] = {e.reconstruction_seen.p95_mm, e.transfer_seen.p95_mm,
+                   e.reconstruction_novel.p95_mm, e.transfer_novel.p95_mm};
   return row;
 }
 
 void printRow(const std::string& name, const ModelEvaluation& e, bool mark) {
   std::printf("| %s%s | %.1f (%.1f) | %.1f (%.1f) | %.1f (%.1f) | %.1f (%.1f) |\n", name.c_str(),
-              mark ? " **(default)**" : "", e.reconstruction_seen.mean_mm, e.reconstruction_seen.p95_mm,
-              e.transfer_seen.mean_mm, e.transfer_seen.p95_mm, e.reconstruction_novel.mean_mm,
-              e.reconstruction_novel.p95_mm, e.transfer_novel.mean_mm, e.transfer_novel.p95_mm);
+              mark ? " **(default)**" : "", e.reconstruction_seen.mean_mm,
+              e.reconstruction_seen.p95_mm, e.transfer_seen.mean_mm, e.transfer_seen.p95_mm,
+              e.reconstruction_novel.mean_mm, e.reconstruction_novel.p95_mm,
+              e.transfer_novel.mean_mm, e.transfer_novel.p95_mm);
 }
 
 struct EvalArgs {
@@ -80,18 +81,25 @@ struct EvalArgs {
 void addEvalOptions(CLI::App* sub, EvalArgs& args) {
   sub->add_option("--model", args.model, "Model file (.embodymd)")->capture_default_str();
   sub->add_option("--seed-model", args.seed_model,
-                  "The seed's formulation trained on the same subjects (trained here when the file is absent)")
+                  "The seed's formulation trained on the same subjects (trained here when the file "
+                  "is absent)")
       ->capture_default_str();
-  sub->add_option("--database", args.database, "The database the model was trained from")->capture_default_str();
-  sub->add_option("--mocap", args.mocap, "Directory holding the held-out CMU clip")->capture_default_str();
+  sub->add_option("--database", args.database, "The database the model was trained from")
+      ->capture_default_str();
+  sub->add_option("--mocap", args.mocap, "Directory holding the held-out CMU clip")
+      ->capture_default_str();
   sub->add_option("--held-out-clip", args.options.held_out_clip)->capture_default_str();
-  sub->add_option("--seen-poses", args.options.seen_poses_per_subject, "Database poses per held-out subject")
+  sub->add_option("--seen-poses", args.options.seen_poses_per_subject,
+                  "Database poses per held-out subject")
       ->capture_default_str();
-  sub->add_option("--clip-frames", args.options.novel_clip_frames, "Frames of the held-out clip")->capture_default_str();
-  sub->add_option("--jitter-poses", args.options.novel_jitter_poses, "MakeHuman poses with fresh variation")
+  sub->add_option("--clip-frames", args.options.novel_clip_frames, "Frames of the held-out clip")
+      ->capture_default_str();
+  sub->add_option("--jitter-poses", args.options.novel_jitter_poses,
+                  "MakeHuman poses with fresh variation")
       ->capture_default_str();
   sub->add_flag("--variants", args.variants,
-                "Train every variant (shape x pose frame x pose space) on the model's training subjects and print the table");
+                "Train every variant (shape x pose frame x pose space) on the model's training "
+                "subjects and print the table");
   sub->add_flag("--json", args.json, "Print the figures as one JSON object on the last line");
   sub->add_flag("--quiet", args.quiet, "No progress bar");
 }
@@ -131,7 +139,8 @@ BilinearModel loadOrTrainSeed(const EvalContext& c) {
   if (std::filesystem::exists(c.args.seed_model)) {
     BilinearModel seed = BilinearModel::load(c.args.seed_model);
     if (seed.trainingSubjects() != c.model.trainingSubjects()) {
-      throw Error("eval model: " + c.args.seed_model + " was trained on other subjects than " + c.args.model);
+      throw Error("eval model: " + c.args.seed_model + " was trained on other subjects than " +
+                  c.args.model);
     }
     return seed;
   }
@@ -174,21 +183,24 @@ void printSummary(const ModelEvaluation& ours) {
               ours.offset_transfer_novel.mean_mm, ours.offset_transfer_novel.p95_mm);
   const BiometricErrors& bm = ours.measured_biometrics;
   const BiometricErrors& br = ours.regressed_biometrics;
-  std::printf("biometrics, mean absolute error over %d held-out subjects: measured on the rest mesh: height "
-              "%.2f cm, weight %.2f kg, chest %.2f cm, waist %.2f cm, hip %.2f cm\n",
-              bm.subjects, bm.height_cm, bm.weight_kg, bm.chest_cm, bm.waist_cm, bm.hip_cm);
+  std::printf(
+      "biometrics, mean absolute error over %d held-out subjects: measured on the rest mesh: "
+      "height "
+      "%.2f cm, weight %.2f kg, chest %.2f cm, waist %.2f cm, hip %.2f cm\n",
+      bm.subjects, bm.height_cm, bm.weight_kg, bm.chest_cm, bm.waist_cm, bm.hip_cm);
   if (br.subjects > 0) {
-    std::printf("  regressed from the shape coefficients: height %.2f cm, weight %.2f kg, chest %.2f cm, "
-                "waist %.2f cm, hip %.2f cm\n",
-                br.height_cm, br.weight_kg, br.chest_cm, br.waist_cm, br.hip_cm);
+    std::printf(
+        "  regressed from the shape coefficients: height %.2f cm, weight %.2f kg, chest %.2f cm, "
+        "waist %.2f cm, hip %.2f cm\n",
+        br.height_cm, br.weight_kg, br.chest_cm, br.waist_cm, br.hip_cm);
   }
   std::printf("synthesis %.3f ms (known body, new pose), %.3f ms (new body); projection %.1f ms\n",
               ours.synthesis_ms, ours.synthesis_new_shape_ms, ours.projection_ms);
 }
 
 // The --json line.
-nlohmann::json resultJson(const EvalContext& c, const ModelEvaluation& ours, const ModelEvaluation& seeds,
-                          const nlohmann::json& rows) {
+nlohmann::json resultJson(const EvalContext& c, const ModelEvaluation& ours,
+                          const ModelEvaluation& seeds, const nlohmann::json& rows) {
   const BiometricErrors& bm = ours.measured_biometrics;
   const BiometricErrors& br = ours.regressed_biometrics;
   const BilinearModel& model = c.model;
@@ -230,19 +242,20 @@ int runEvalModel(const EvalArgs& args) {
   EvaluationOptions options = args.options;
   options.mocap_dir = existingOrEmpty(args.mocap);
   ProgressBar bar(!args.quiet);
-  const std::function<void(const char*, int, int)> progress = [&](const char* stage, int done, int total) {
-    bar.update(stage, done, total);
-  };
+  const std::function<void(const char*, int, int)> progress =
+      [&](const char* stage, int done, int total) { bar.update(stage, done, total); };
   const EvalContext c{args, model, db, data, options, progress, trainingIndices(model, db)};
   const BilinearModel seed = loadOrTrainSeed(c);
   const ModelEvaluation ours = c.evaluate(model);
   const ModelEvaluation seeds = c.evaluate(seed);
 
-  std::printf("held-out subjects: %zu of %zu (database %s); novel poses: %zu\n", ours.held_out.size(),
-              db.header.subjects.size(), args.database.c_str(), ours.novel_poses.size());
+  std::printf("held-out subjects: %zu of %zu (database %s); novel poses: %zu\n",
+              ours.held_out.size(), db.header.subjects.size(), args.database.c_str(),
+              ours.novel_poses.size());
   std::printf("mean vertex error, mm (95th percentile)\n");
-  std::printf("| variant (shape / pose frame / pose space) | reconstruction, seen | transfer, seen | "
-              "reconstruction, novel | transfer, novel |\n|---|---|---|---|---|\n");
+  std::printf(
+      "| variant (shape / pose frame / pose space) | reconstruction, seen | transfer, seen | "
+      "reconstruction, novel | transfer, novel |\n|---|---|---|---|---|\n");
   nlohmann::json rows = nlohmann::json::array();
   printRow(variantName(model.options()), ours, true);
   rows.push_back(rowJson(variantName(model.options()), ours, true));
@@ -257,9 +270,11 @@ int runEvalModel(const EvalArgs& args) {
 }  // namespace
 
 Command addEvalCommand(CLI::App& app) {
-  auto* eval = app.add_subcommand("eval", "Measure embody's parts against the synthetic world's ground truth");
+  auto* eval = app.add_subcommand(
+      "eval", "Measure embody's parts against the synthetic world's ground truth");
   eval->require_subcommand(1);
-  auto* sub = eval->add_subcommand("model", "Reconstruction and pose transfer of a bilinear model on held-out subjects");
+  auto* sub = eval->add_subcommand(
+      "model", "Reconstruction and pose transfer of a bilinear model on held-out subjects");
   auto args = std::make_shared<EvalArgs>();
   addEvalOptions(sub, *args);
   Command command;

@@ -10,7 +10,8 @@
 namespace embody::apps {
 
 Command addInfoCommand(CLI::App& app) {
-  auto* sub = app.add_subcommand("info", "Print the cache location and the MakeHuman assets on offer");
+  auto* sub =
+      app.add_subcommand("info", "Print the cache location and the MakeHuman assets on offer");
   auto lists = std::make_shared<std::array<bool, 4>>();
   sub->add_flag("--poses", (*lists)[0], "List the pose names");
   sub->add_flag("--clothes", (*lists)[1], "List the clothes proxies");
@@ -30,7 +31,8 @@ Command addInfoCommand(CLI::App& app) {
       for (const auto& name : data.clothes_names) std::printf("clothes %s\n", name.c_str());
     }
     if ((*lists)[2]) {
-      for (const auto& name : regionalModifierNames(data)) std::printf("modifier %s\n", name.c_str());
+      for (const auto& name : regionalModifierNames(data))
+        std::printf("modifier %s\n", name.c_str());
     }
     if ((*lists)[3]) {
       for (const auto& name : data.skin_names) std::printf("skin %s\n", name.c_str());

@@ -3,13 +3,12 @@
 // recording's ground truth against its images (synth/truth_check.h), shows it in a window
 // with --display and writes a report (and overlay frames with --out). Only the wiring is
 // here.
-#include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
-
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <vector>
 
 #include "apps/commands.h"
@@ -83,8 +82,8 @@ nlohmann::json reportJson(const ReplayArgs& args, const Recording& recording,
   return report;
 }
 
-void printReport(const ReplayArgs& args, const Recording& recording,
-                 const PipelineReport& pipeline, const TruthCheckReport& truth) {
+void printReport(const ReplayArgs& args, const Recording& recording, const PipelineReport& pipeline,
+                 const TruthCheckReport& truth) {
   std::printf("replayed %lld/%lld frames of %s\n", static_cast<long long>(pipeline.frames),
               static_cast<long long>(recording.frame_count), args.recording.c_str());
   for (const auto& [name, count] : pipeline.silhouette_status) {
@@ -112,8 +111,8 @@ int runReplay(const ReplayArgs& args) {
   std::unique_ptr<Viewer> viewer;
   if (args.display) {
     std::string error;
-    viewer = Viewer::open({"embody replay", recording.width, recording.height, true, false},
-                          &error);
+    viewer =
+        Viewer::open({"embody replay", recording.width, recording.height, true, false}, &error);
     if (!viewer) throw Error("cannot open a window: " + error);
   }
 #else

@@ -1,7 +1,6 @@
 // embody: the command line. Each subcommand lives in its own file (apps/cmd_*.cc) and
 // registers itself here.
 #include <CLI/CLI.hpp>
-
 #include <cstdio>
 #include <exception>
 

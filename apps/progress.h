@@ -1,17 +1,18 @@
 // A one-line progress bar on stderr for long work (downloads, synthesis, training).
 #pragma once
 
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdio>
 #include <string>
-
-#include <unistd.h>
 
 namespace embody::apps {
 
 class ProgressBar {
  public:
-  explicit ProgressBar(bool enabled = true) : enabled_(enabled), interactive_(isatty(fileno(stderr))) {}
+  explicit ProgressBar(bool enabled = true)
+      : enabled_(enabled), interactive_(isatty(fileno(stderr))) {}
   void update(const std::string& stage, int done, int total) {
     if (!enabled_ || total <= 0) return;
     const auto now = std::chrono::steady_clock::now();
@@ -23,7 +24,8 @@ class ProgressBar {
     }
     // Redrawn in place ten times a second on a terminal; in a log (CI), a line every ten
     // seconds and one when the stage ends.
-    const auto interval = interactive_ ? std::chrono::milliseconds(100) : std::chrono::milliseconds(10000);
+    const auto interval =
+        interactive_ ? std::chrono::milliseconds(100) : std::chrono::milliseconds(10000);
     if (done < total && now - last_ < interval && !(interactive_ && done == 1)) return;
     last_ = now;
     const double elapsed = std::chrono::duration<double>(now - start_).count();

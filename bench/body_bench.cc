@@ -22,7 +22,8 @@ using namespace embody;
 // The package, loaded once for all benchmarks (about a second), or null when absent.
 const MakehumanData* data() {
   static const std::unique_ptr<MakehumanData> loaded = []() -> std::unique_ptr<MakehumanData> {
-    if (!std::filesystem::exists(makehumanDir() / "public/data/targets/targets.bin")) return nullptr;
+    if (!std::filesystem::exists(makehumanDir() / "public/data/targets/targets.bin"))
+      return nullptr;
     return std::make_unique<MakehumanData>(MakehumanData::load(makehumanDir()));
   }();
   return loaded.get();
@@ -72,7 +73,8 @@ void BM_ShapeVertices(benchmark::State& state) {
     Vertices v = shapeVertices(*data(), shape);
     benchmark::DoNotOptimize(v.data());
   }
-  for (const auto& s : shapes) targets += targetWeights(data()->targets, s).size() + s.modifiers.size();
+  for (const auto& s : shapes)
+    targets += targetWeights(data()->targets, s).size() + s.modifiers.size();
   state.counters["vertices"] = static_cast<double>(data()->mesh.vertices.rows());
   state.counters["targets/shape"] = static_cast<double>(targets) / shapes.size();
 }

@@ -13,10 +13,10 @@
 #include <memory>
 #include <string>
 
-#include "model/bilinear_model.h"
-#include "model/database.h"
 #include "body/makehuman.h"
 #include "body/paths.h"
+#include "model/bilinear_model.h"
+#include "model/database.h"
 #include "synth/database_builder.h"
 
 namespace {

@@ -5,8 +5,8 @@
 
 #include <opencv2/core.hpp>
 
-#include "tests/support/primitives.h"
 #include "synth/render.h"
+#include "tests/support/primitives.h"
 
 namespace embody {
 namespace {

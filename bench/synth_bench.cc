@@ -3,10 +3,9 @@
 // 100 subjects x 37 poses database. Needs the MakeHuman package in the cache.
 #include <benchmark/benchmark.h>
 
-#include <opencv2/imgcodecs.hpp>
-
 #include <filesystem>
 #include <memory>
+#include <opencv2/imgcodecs.hpp>
 
 #include "body/clothes.h"
 #include "body/paths.h"
@@ -69,7 +68,8 @@ void BM_RenderDressedFrame(benchmark::State& state) {
   for (const char* name : {"male_casualsuit01", "shoes01"}) {
     proxies.push_back(data()->loadClothes(name));
     garments.emplace_back();
-    poseGarment(fitGarment(*data(), proxies.back(), body.rest_vertices), transforms, garments.back());
+    poseGarment(fitGarment(*data(), proxies.back(), body.rest_vertices), transforms,
+                garments.back());
     textures.push_back(cv::imread(proxies.back().texture.string()));
   }
   std::vector<RenderLayer> layers(1);

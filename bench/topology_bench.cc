@@ -7,7 +7,6 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/SparseCholesky>
-
 #include <algorithm>
 #include <filesystem>
 #include <map>
@@ -15,8 +14,8 @@
 #include <numeric>
 
 #include "body/makehuman.h"
-#include "model/mesh_quality.h"
 #include "body/paths.h"
+#include "model/mesh_quality.h"
 #include "model/topology.h"
 #include "synth/makehuman_tracking.h"
 
@@ -36,9 +35,7 @@ const embody::MakehumanData* data() {
   return loaded.get();
 }
 
-Vertices restBody() {
-  return data()->mesh.vertices.topRows(data()->mesh.body_vertex_count);
-}
+Vertices restBody() { return data()->mesh.vertices.topRows(data()->mesh.body_vertex_count); }
 
 // Base-body topologies by vertex count, built once.
 const TrackingTopology& topology(int vertices) {
@@ -47,8 +44,9 @@ const TrackingTopology& topology(int vertices) {
   if (it == cache.end()) {
     embody::TrackingTopologyOptions options;
     options.target_vertices = vertices;
-    it = cache.emplace(vertices, embody::buildTrackingTopology(
-                                     restBody(), data()->mesh.body_triangles, options))
+    it = cache
+             .emplace(vertices, embody::buildTrackingTopology(restBody(),
+                                                              data()->mesh.body_triangles, options))
              .first;
   }
   return it->second;
@@ -80,8 +78,12 @@ void BM_BuildTrackingTopology(benchmark::State& state) {
   addQualityCounters(state, t);
 }
 BENCHMARK(BM_BuildTrackingTopology)
-    ->Arg(3000)->Arg(4000)->Arg(5000)->Arg(6500)
-    ->Iterations(1)->Unit(benchmark::kMillisecond);
+    ->Arg(3000)
+    ->Arg(4000)
+    ->Arg(5000)
+    ->Arg(6500)
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
 
 void BM_BuildBodyTrackingTopology(benchmark::State& state) {
   if (!data()) return state.SkipWithError("MakeHuman data not in the cache");
@@ -141,7 +143,11 @@ void BM_PoissonFactor(benchmark::State& state) {
   }
   state.counters["vertices"] = t.vertexCount();
 }
-BENCHMARK(BM_PoissonFactor)->Arg(3000)->Arg(4000)->Arg(5000)->Arg(6500)
+BENCHMARK(BM_PoissonFactor)
+    ->Arg(3000)
+    ->Arg(4000)
+    ->Arg(5000)
+    ->Arg(6500)
     ->Unit(benchmark::kMillisecond);
 
 void BM_PoissonSolve(benchmark::State& state) {
@@ -158,7 +164,11 @@ void BM_PoissonSolve(benchmark::State& state) {
   }
   state.counters["vertices"] = t.vertexCount();
 }
-BENCHMARK(BM_PoissonSolve)->Arg(3000)->Arg(4000)->Arg(5000)->Arg(6500)
+BENCHMARK(BM_PoissonSolve)
+    ->Arg(3000)
+    ->Arg(4000)
+    ->Arg(5000)
+    ->Arg(6500)
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

@@ -1,9 +1,8 @@
 #include "body/body.h"
 
-#include <nlohmann/json.hpp>
-
 #include <cmath>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "core/error.h"
@@ -66,8 +65,8 @@ std::map<std::string, double> macroTokenValues(const MacroParameters& m) {
 
 bool isMacroTarget(const std::string& name) {
   return name.starts_with("macrodetails/") ||
-         (name.starts_with("breast/") && (name.find("female-") != std::string::npos ||
-                                          name.find("/male-") != std::string::npos));
+         (name.starts_with("breast/") &&
+          (name.find("female-") != std::string::npos || name.find("/male-") != std::string::npos));
 }
 
 // Product of the token values of a macro target, or -1 if a token is not a macro one.
@@ -132,13 +131,17 @@ const std::map<std::string, RegionalModifier>& regionalModifiers(const Makehuman
 }  // namespace
 
 void MacroParameters::Check() const {
-  const std::pair<const char*, double> values[] = {
-      {"gender", gender},           {"age", age},
-      {"muscle", muscle},           {"weight", weight},
-      {"height", height},           {"proportions", proportions},
-      {"african", african},         {"asian", asian},
-      {"caucasian", caucasian},     {"breast_size", breast_size},
-      {"breast_firmness", breast_firmness}};
+  const std::pair<const char*, double> values[] = {{"gender", gender},
+                                                   {"age", age},
+                                                   {"muscle", muscle},
+                                                   {"weight", weight},
+                                                   {"height", height},
+                                                   {"proportions", proportions},
+                                                   {"african", african},
+                                                   {"asian", asian},
+                                                   {"caucasian", caucasian},
+                                                   {"breast_size", breast_size},
+                                                   {"breast_firmness", breast_firmness}};
   for (const auto& [name, value] : values) {
     if (!(value >= 0.0 && value <= 1.0)) {
       throw Error(std::string("macro parameter '") + name + "' = " + std::to_string(value) +
@@ -196,7 +199,8 @@ Vertices shapeVertices(const MakehumanData& data, const ShapeParameters& shape) 
   return applyTargets(data, weights);
 }
 
-Vertices applyTargets(const MakehumanData& data, const std::vector<std::pair<int, double>>& weights) {
+Vertices applyTargets(const MakehumanData& data,
+                      const std::vector<std::pair<int, double>>& weights) {
   Vertices vertices = data.mesh.vertices;
   double* out = vertices.data();  // row-major: x0 y0 z0 x1 ...
   const size_t n = static_cast<size_t>(vertices.size());
@@ -270,7 +274,8 @@ void skinPoints(const Vertices& rest_points, const SkinWeights& skin,
 SkinWeights selectSkin(const SkinWeights& skin, const std::vector<int>& points) {
   SkinWeights subset;
   for (int p : points) {
-    if (p < 0 || p >= skin.size()) throw Error("selectSkin: point " + std::to_string(p) + " out of range");
+    if (p < 0 || p >= skin.size())
+      throw Error("selectSkin: point " + std::to_string(p) + " out of range");
     for (int k = skin.offset[p]; k < skin.offset[p + 1]; ++k) {
       subset.node.push_back(skin.node[k]);
       subset.weight.push_back(skin.weight[k]);

@@ -27,7 +27,7 @@ struct MacroParameters {
   double african = 1.0 / 3.0;
   double asian = 1.0 / 3.0;
   double caucasian = 1.0 / 3.0;
-  double breast_size = 0.5;      // female breast cup, 0.5 average
+  double breast_size = 0.5;  // female breast cup, 0.5 average
   double breast_firmness = 0.5;
   void Check() const;  // throws embody::Error on a value outside [0, 1]
 
@@ -50,23 +50,23 @@ std::vector<std::pair<int, double>> targetWeights(const Targets& targets,
 std::vector<std::string> regionalModifierNames(const MakehumanData& data);
 
 // The base mesh plus the weighted targets (all 19158 vertices); no target, the base mesh.
-Vertices applyTargets(const MakehumanData& data, const std::vector<std::pair<int, double>>& weights);
+Vertices applyTargets(const MakehumanData& data,
+                      const std::vector<std::pair<int, double>>& weights);
 
 // All 19158 vertices of the shaped, unposed body (body and helpers).
 Vertices shapeVertices(const MakehumanData& data, const ShapeParameters& shape);
 
 // A shaped body with its skeleton, ready to pose.
 struct ShapedBody {
-  Vertices rest_vertices;   // #V x 3, metres, rest (A) pose, MakeHuman's placement
-  Vertices joint_rest;      // #nodes x 3, skeleton fitted to the body
+  Vertices rest_vertices;  // #V x 3, metres, rest (A) pose, MakeHuman's placement
+  Vertices joint_rest;     // #nodes x 3, skeleton fitted to the body
 };
 ShapedBody shapeBody(const MakehumanData& data, const ShapeParameters& shape);
 
 // Global transforms of every skeleton node for a pose: node_from_rest[n] maps rest
 // positions to posed positions for points that move rigidly with node n.
 std::vector<Eigen::Isometry3d> skinningTransforms(const Skeleton& skeleton,
-                                                  const Vertices& joint_rest,
-                                                  const BodyPose& pose);
+                                                  const Vertices& joint_rest, const BodyPose& pose);
 
 // Posed positions of points with the given skin weights (linear blend skinning).
 // `rest_points` and `skin` have one row per point. `out` is resized as needed.

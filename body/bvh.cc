@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -113,7 +113,9 @@ class Cursor {
   std::string_view line(int i) const { return lines_[i]; }
 
  private:
-  static bool isSpace(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v'; }
+  static bool isSpace(char c) {
+    return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v';
+  }
   void skipSpace() {
     while (line_ < static_cast<int>(lines_.size())) {
       const std::string_view line = lines_[line_];
@@ -191,8 +193,8 @@ void parseJoint(Cursor& in, int parent, BvhClip& clip, int& channel_count) {
         const std::string_view channel_name = in.next("a channel name");
         BvhChannel channel;
         if (!channelFromName(channel_name, channel)) {
-          in.fail(channel_line, "unknown channel '" + std::string(channel_name) + "' of joint '" +
-                                    name + "'");
+          in.fail(channel_line,
+                  "unknown channel '" + std::string(channel_name) + "' of joint '" + name + "'");
         }
         channels.push_back(channel);
       }
@@ -202,8 +204,10 @@ void parseJoint(Cursor& in, int parent, BvhClip& clip, int& channel_count) {
     } else if (token == "JOINT") {
       parseJoint(in, index, clip, channel_count);
     } else if (token == "End") {
-      if (in.peek() != "site") in.expect("Site");
-      else in.next("Site");
+      if (in.peek() != "site")
+        in.expect("Site");
+      else
+        in.next("Site");
       in.expect("{");
       in.expect("OFFSET");
       clip.joints[index].end_site = readOffset(in);
@@ -243,10 +247,18 @@ void localTransform(const BvhClip& clip, int j, int f, Eigen::Quaterniond& rotat
   for (size_t c = 0; c < joint.channels.size(); ++c) {
     const double value = clip.motion(f, joint.first_channel + static_cast<int>(c));
     switch (joint.channels[c]) {
-      case BvhChannel::Xposition: translation.x() = value; break;
-      case BvhChannel::Yposition: translation.y() = value; break;
-      case BvhChannel::Zposition: translation.z() = value; break;
-      default: rotation = rotation * channelRotation(joint.channels[c], value); break;
+      case BvhChannel::Xposition:
+        translation.x() = value;
+        break;
+      case BvhChannel::Yposition:
+        translation.y() = value;
+        break;
+      case BvhChannel::Zposition:
+        translation.z() = value;
+        break;
+      default:
+        rotation = rotation * channelRotation(joint.channels[c], value);
+        break;
     }
   }
   rotation.normalize();
@@ -347,12 +359,15 @@ BvhClip parseBvh(const std::string& text, const std::string& source) {
     size_t pos = 0;
     bool blank = true;
     while (pos < text_line.size()) {
-      while (pos < text_line.size() && std::isspace(static_cast<unsigned char>(text_line[pos]))) ++pos;
+      while (pos < text_line.size() && std::isspace(static_cast<unsigned char>(text_line[pos])))
+        ++pos;
       if (pos >= text_line.size()) break;
       size_t end = pos;
-      while (end < text_line.size() && !std::isspace(static_cast<unsigned char>(text_line[end]))) ++end;
+      while (end < text_line.size() && !std::isspace(static_cast<unsigned char>(text_line[end])))
+        ++end;
       blank = false;
-      const double value = in.parseNumber(text_line.substr(pos, end - pos), line + 1, "motion value");
+      const double value =
+          in.parseNumber(text_line.substr(pos, end - pos), line + 1, "motion value");
       if (column < channel_count) clip.motion(frame, column) = value;
       ++column;
       pos = end;
@@ -366,9 +381,9 @@ BvhClip parseBvh(const std::string& text, const std::string& source) {
     ++frame;
   }
   if (frame < frames) {
-    in.fail(std::min(line, in.lineCount()),
-            "truncated: the file ends after " + std::to_string(frame) + " of " +
-                std::to_string(frames) + " frames");
+    in.fail(std::min(line, in.lineCount()), "truncated: the file ends after " +
+                                                std::to_string(frame) + " of " +
+                                                std::to_string(frames) + " frames");
   }
   for (; line < in.lineCount(); ++line) {
     const std::string_view rest = in.line(line);
@@ -431,10 +446,14 @@ void add(Table& table, const std::string& bvh, const std::string& bone,
     const auto expand = [side](std::string s) {
       std::string out;
       for (char c : s) {
-        if (c == '#') out += side == 0 ? "Left" : "Right";
-        else if (c == '@' || c == '*') out += side == 0 ? "L" : "R";
-        else if (c == '$') out += side == 0 ? "l" : "r";
-        else out += c;
+        if (c == '#')
+          out += side == 0 ? "Left" : "Right";
+        else if (c == '@' || c == '*')
+          out += side == 0 ? "L" : "R";
+        else if (c == '$')
+          out += side == 0 ? "l" : "r";
+        else
+          out += c;
       }
       return out;
     };
@@ -561,8 +580,8 @@ struct RetargetInput {
   }
 };
 
-void checkRetargetInputs(const BvhClip& clip, const Skeleton& skeleton,
-                         const Vertices& joint_rest, const Eigen::Matrix3d& axes) {
+void checkRetargetInputs(const BvhClip& clip, const Skeleton& skeleton, const Vertices& joint_rest,
+                         const Eigen::Matrix3d& axes) {
   const std::string& source = clip.source;
   if (clip.joints.empty()) throw Error(source + ": the BVH clip has no joints");
   if (clip.frameCount() == 0) throw Error(source + ": the BVH clip has no frames");
@@ -632,8 +651,10 @@ void mapJoints(RetargetInput& in, const Table* table, const RetargetOptions& opt
       message += "; also unknown:";
       for (size_t i = 1; i < unknown.size(); ++i) message += " '" + unknown[i] + "'";
     }
-    message += ". Map unknown joints with RetargetOptions::extra_joint_map (an empty bone ignores a joint) "
-               "or set ignore_unknown_joints";
+    message +=
+        ". Map unknown joints with RetargetOptions::extra_joint_map (an empty bone ignores a "
+        "joint) "
+        "or set ignore_unknown_joints";
     throw Error(message);
   }
 }
@@ -680,8 +701,8 @@ void pairSegmentEnds(const RetargetInput& in, const std::vector<BvhBoneMapping>&
     m.toward_joint = child->joint;
     m.mh_toward_node = child->mh_from_node;
   } else {
-    const int override_joint = entry && !entry->bvh_toward.empty()
-                                   ? in.clip.findJoint(entry->bvh_toward) : -1;
+    const int override_joint =
+        entry && !entry->bvh_toward.empty() ? in.clip.findJoint(entry->bvh_toward) : -1;
     std::vector<int> children;
     for (int j = 0; j < static_cast<int>(in.clip.joints.size()); ++j) {
       if (in.clip.joints[j].parent == m.joint) children.push_back(j);
@@ -714,8 +735,9 @@ double legScale(const RetargetInput& in, const std::vector<BvhBoneMapping>& mapp
     const auto head = [&](const std::string& bone) {
       return in.mhRest(in.skeleton.bones[in.skeleton.findBone(bone)].head_node);
     };
-    mh_length += (head(std::string("lowerleg01") + s) - head(std::string("upperleg01") + s)).norm() +
-                 (head(std::string("foot") + s) - head(std::string("lowerleg01") + s)).norm();
+    mh_length +=
+        (head(std::string("lowerleg01") + s) - head(std::string("upperleg01") + s)).norm() +
+        (head(std::string("foot") + s) - head(std::string("lowerleg01") + s)).norm();
   }
   if (bvh_length <= 0) {  // no legs: the root's height over the rest skeleton's lowest point
     double bvh_low = in.rest.position[0].y(), mh_low = in.joint_rest.col(1).minCoeff();
@@ -877,11 +899,12 @@ BodyPose BvhRetargeter::pose(int frame) const {
     if (m.has_direction) {
       // Joints passed through inside the segment (a finger base, ...) bend it: turn the
       // joint's rotation on by the least rotation that makes it point where it does.
-      const Eigen::Vector3d toward = m.toward_end_site ? fk.end_site[m.joint]
-                                                       : fk.position[m.toward_joint];
+      const Eigen::Vector3d toward =
+          m.toward_end_site ? fk.end_site[m.joint] : fk.position[m.toward_joint];
       const Eigen::Vector3d actual = toward - fk.position[m.joint];
       const Eigen::Vector3d rigid = g * bvh_rest_segment_[i];
-      if (actual.norm() > 1e-9 * rigid.norm() && (actual.normalized() - rigid.normalized()).norm() > 1e-9) {
+      if (actual.norm() > 1e-9 * rigid.norm() &&
+          (actual.normalized() - rigid.normalized()).norm() > 1e-9) {
         g = Eigen::Quaterniond::FromTwoVectors(rigid, actual) * g;
       }
     }
@@ -898,15 +921,16 @@ BodyPose BvhRetargeter::pose(int frame) const {
   std::vector<Eigen::Vector3d> position(n);
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d rest = joint_rest_.row(i).transpose();
-    const Eigen::Quaterniond local = node_bone_[i] >= 0 ? pose.bone_rotations[node_bone_[i]]
-                                                        : Eigen::Quaterniond::Identity();
+    const Eigen::Quaterniond local =
+        node_bone_[i] >= 0 ? pose.bone_rotations[node_bone_[i]] : Eigen::Quaterniond::Identity();
     const int p = node_parent_[i];
     if (p < 0) {
       rotation[i] = local;
       position[i] = rest;
     } else {
       rotation[i] = rotation[p] * local;
-      position[i] = position[p] + rotation[p] * (rest - Eigen::Vector3d(joint_rest_.row(p).transpose()));
+      position[i] =
+          position[p] + rotation[p] * (rest - Eigen::Vector3d(joint_rest_.row(p).transpose()));
     }
   }
   Eigen::Vector3d mh_hip = Eigen::Vector3d::Zero(), bvh_hip = Eigen::Vector3d::Zero();

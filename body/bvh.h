@@ -13,7 +13,6 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-
 #include <filesystem>
 #include <map>
 #include <string>
@@ -27,9 +26,9 @@ enum class BvhChannel { Xposition, Yposition, Zposition, Xrotation, Yrotation, Z
 
 struct BvhJoint {
   std::string name;
-  int parent = -1;                                   // joint index; parents come first
-  Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // from the parent, file units
-  std::vector<BvhChannel> channels;                  // in file order
+  int parent = -1;                                     // joint index; parents come first
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();    // from the parent, file units
+  std::vector<BvhChannel> channels;                    // in file order
   Eigen::Vector3d end_site = Eigen::Vector3d::Zero();  // End Site OFFSET, if any
   bool has_end_site = false;
   int first_channel = 0;  // column of channels[0] in BvhClip::motion
@@ -37,9 +36,9 @@ struct BvhJoint {
 
 // Forward kinematics of one frame in the BVH's own world (file units).
 struct BvhPose {
-  std::vector<Eigen::Quaterniond> global;   // per joint
-  std::vector<Eigen::Vector3d> position;    // per joint
-  std::vector<Eigen::Vector3d> end_site;    // per joint: its End Site, or its position
+  std::vector<Eigen::Quaterniond> global;  // per joint
+  std::vector<Eigen::Vector3d> position;   // per joint
+  std::vector<Eigen::Vector3d> end_site;   // per joint: its End Site, or its position
 };
 
 struct BvhClip {
@@ -92,14 +91,14 @@ struct RetargetOptions {
 // One mapped pair: the BVH segment joint -> toward and the MakeHuman segment
 // mh_from_node -> mh_toward_node that the retarget keeps parallel.
 struct BvhBoneMapping {
-  int joint = -1;             // BVH joint
-  int bone = -1;              // MakeHuman bone (rotates at its head node)
-  int toward_joint = -1;      // BVH joint the segment points to, or -1
+  int joint = -1;                // BVH joint
+  int bone = -1;                 // MakeHuman bone (rotates at its head node)
+  int toward_joint = -1;         // BVH joint the segment points to, or -1
   bool toward_end_site = false;  // the segment points to `joint`'s End Site instead
-  int mh_from_node = -1;      // the bone's head node
-  int mh_toward_node = -1;    // node the MakeHuman segment points to
-  bool has_direction = false;  // false: zero-length or undefined; the bone keeps its
-                               // rest angle to its mapped parent
+  int mh_from_node = -1;         // the bone's head node
+  int mh_toward_node = -1;       // node the MakeHuman segment points to
+  bool has_direction = false;    // false: zero-length or undefined; the bone keeps its
+                                 // rest angle to its mapped parent
   Eigen::Quaterniond rest_alignment = Eigen::Quaterniond::Identity();  // C, MakeHuman world
 };
 
@@ -154,16 +153,16 @@ class BvhRetargeter {
   std::string scheme_;
   double scale_ = 0;
   Eigen::Matrix3d axes_ = Eigen::Matrix3d::Identity();
-  std::vector<BvhBoneMapping> mappings_;  // in the skeleton's parents-first bone order
+  std::vector<BvhBoneMapping> mappings_;           // in the skeleton's parents-first bone order
   std::vector<Eigen::Vector3d> bvh_rest_segment_;  // per mapping, BVH axes and units
-  std::vector<int> mapping_of_bone_;      // per bone: index into mappings_, or -1
-  std::vector<int> mapped_ancestor_;      // per bone: nearest mapped proper ancestor, or -1
+  std::vector<int> mapping_of_bone_;               // per bone: index into mappings_, or -1
+  std::vector<int> mapped_ancestor_;  // per bone: nearest mapped proper ancestor, or -1
   // The skeleton's nodes, for the hip placement.
   std::vector<int> node_parent_, node_bone_;
   Vertices joint_rest_;
   int bone_count_ = 0;
-  std::vector<int> bvh_hips_;   // BVH joints whose mean is the hip centre
-  std::vector<int> mh_hips_;    // nodes whose mean is the MakeHuman hip centre
+  std::vector<int> bvh_hips_;  // BVH joints whose mean is the hip centre
+  std::vector<int> mh_hips_;   // nodes whose mean is the MakeHuman hip centre
   Eigen::Vector3d bvh_hip_start_ = Eigen::Vector3d::Zero();  // frame 0, MakeHuman axes
   Eigen::Vector3d mh_hip_rest_ = Eigen::Vector3d::Zero();
   double bvh_floor_ = 0;  // MakeHuman axes, BVH units

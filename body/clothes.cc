@@ -21,8 +21,8 @@ DressedGarment fitGarment(const MakehumanData& data, const ClothesProxy& clothes
                 " vertices, expected all " + std::to_string(data.mesh.vertices.rows()));
   }
   const int body_count = data.mesh.body_vertex_count;
-  const Eigen::Vector3d scale = bodyExtent(shaped, body_count).cwiseQuotient(
-      bodyExtent(data.mesh.vertices, body_count));
+  const Eigen::Vector3d scale =
+      bodyExtent(shaped, body_count).cwiseQuotient(bodyExtent(data.mesh.vertices, body_count));
   DressedGarment garment;
   const int n = static_cast<int>(clothes.ref_vertices.rows());
   garment.rest_vertices.resize(n, 3);

@@ -1,11 +1,10 @@
 #include "body/makehuman.h"
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <array>
-#include <functional>
 #include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "core/error.h"
@@ -394,8 +393,8 @@ ClothesProxy MakehumanData::loadClothes(const std::string& name) const {
                      clothes.triangles, materials, uv_ids);
   const json& uv_layers = field(proxy, "uvs", file);
   if (uv_layers.is_array() && !uv_layers.empty() && !uv_layers[0].empty()) {
-    clothes.corner_uvs = cornerUvs(uv_ids, numbers<float>(uv_layers[0], "uvs", file),
-                                   file.string());
+    clothes.corner_uvs =
+        cornerUvs(uv_ids, numbers<float>(uv_layers[0], "uvs", file), file.string());
   }
   const json& proxy_materials = field(proxy, "materials", file);
   if (proxy_materials.is_array() && !proxy_materials.empty() &&

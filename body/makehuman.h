@@ -5,7 +5,6 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -29,15 +28,15 @@ struct SkinWeights {
 
 // The base mesh "hm08" with its helper geometry.
 struct BaseMesh {
-  Vertices vertices;                  // 19158 x 3, metres, unshaped rest pose
-  Triangles triangles;                // every face, quads split along the 0-2 diagonal
+  Vertices vertices;                   // 19158 x 3, metres, unshaped rest pose
+  Triangles triangles;                 // every face, quads split along the 0-2 diagonal
   std::vector<int> triangle_material;  // #triangles, index into material_names
   std::vector<std::string> material_names;
-  Eigen::MatrixX2f corner_uvs;        // #triangles*3 x 2, (u, v) per triangle corner
-  int body_vertex_count = 0;          // vertices 0..body_vertex_count-1 are the body
-  Triangles body_triangles;           // the triangles of material "body"
-  Eigen::MatrixX2f body_corner_uvs;   // #body_triangles*3 x 2
-  SkinWeights skin;                   // per vertex, over skeleton nodes
+  Eigen::MatrixX2f corner_uvs;       // #triangles*3 x 2, (u, v) per triangle corner
+  int body_vertex_count = 0;         // vertices 0..body_vertex_count-1 are the body
+  Triangles body_triangles;          // the triangles of material "body"
+  Eigen::MatrixX2f body_corner_uvs;  // #body_triangles*3 x 2
+  SkinWeights skin;                  // per vertex, over skeleton nodes
 };
 
 // The dense morph targets: row r holds offsets of all vertex coordinates.
@@ -59,9 +58,9 @@ struct Targets {
 struct Skeleton {
   struct Node {
     std::string name;
-    int parent = -1;                   // node index, parents before children
-    std::vector<int> joint_vertices;   // position = mean of these base-mesh vertices
-    int bone = -1;                     // bone whose head this node is, or -1 (tail nodes)
+    int parent = -1;                  // node index, parents before children
+    std::vector<int> joint_vertices;  // position = mean of these base-mesh vertices
+    int bone = -1;                    // bone whose head this node is, or -1 (tail nodes)
   };
   struct Bone {
     std::string name;
@@ -81,7 +80,7 @@ struct Skeleton {
 // A pose: one local rotation per bone (BVH convention, world-aligned joint frames),
 // plus where the root goes. Identity everywhere is the rest pose (an A-pose).
 struct BodyPose {
-  std::vector<Eigen::Quaterniond> bone_rotations;  // #bones
+  std::vector<Eigen::Quaterniond> bone_rotations;           // #bones
   Eigen::Vector3d root_offset_m = Eigen::Vector3d::Zero();  // translation of the whole body
   static BodyPose rest(const Skeleton& skeleton);
 };
@@ -89,11 +88,11 @@ struct BodyPose {
 struct ClothesProxy {
   std::string name;
   Triangles triangles;
-  Eigen::MatrixX2f corner_uvs;         // #triangles*3 x 2 (may be empty)
+  Eigen::MatrixX2f corner_uvs;  // #triangles*3 x 2 (may be empty)
   Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor> ref_vertices;  // base-mesh ids
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> ref_weights;
-  Vertices offsets;                    // metres, in the unshaped body's frame
-  std::filesystem::path texture;       // diffuse texture, empty if none
+  Vertices offsets;               // metres, in the unshaped body's frame
+  std::filesystem::path texture;  // diffuse texture, empty if none
 };
 
 class MakehumanData {
@@ -110,7 +109,7 @@ class MakehumanData {
   std::vector<std::string> clothes_names;
   std::vector<std::string> skin_names;
 
-  const BodyPose& pose(const std::string& name) const;  // throws on an unknown name
+  const BodyPose& pose(const std::string& name) const;      // throws on an unknown name
   ClothesProxy loadClothes(const std::string& name) const;  // throws on an unknown name
   // Diffuse texture of a skin ("young_caucasian_male", ...); throws on unknown names.
   std::filesystem::path skinTexture(const std::string& name) const;

@@ -9,7 +9,6 @@
 #include <unordered_map>
 
 #include "core/error.h"
-
 #include "core/mesh_geometry.h"
 
 namespace embody {
@@ -45,10 +44,10 @@ struct BodyAxes {
     const auto points = crossings(kTorso, y);
     if (!points.empty()) return points.front();
     const auto& chain = chains[kTorso];
-    const auto lowest = std::min_element(chain.begin(), chain.end(),
-                                         [](const auto& a, const auto& b) { return a.y() < b.y(); });
-    const auto highest = std::max_element(chain.begin(), chain.end(),
-                                          [](const auto& a, const auto& b) { return a.y() < b.y(); });
+    const auto lowest = std::min_element(
+        chain.begin(), chain.end(), [](const auto& a, const auto& b) { return a.y() < b.y(); });
+    const auto highest = std::max_element(
+        chain.begin(), chain.end(), [](const auto& a, const auto& b) { return a.y() < b.y(); });
     const Eigen::Vector3d& end = y < lowest->y() ? *lowest : *highest;
     return {end.x(), end.z()};
   }
@@ -97,8 +96,12 @@ BodyAxes bodyAxes(const Skeleton& skeleton, const Vertices& joint_rest) {
   BodyAxes axes;
   // Spine from between the hip joints up through the head.
   axes.chains[kTorso] = {0.5 * (at("upperleg01.L____head") + at("upperleg01.R____head")),
-                         at("spine05____head"), at("spine04____head"), at("spine03____head"),
-                         at("spine02____head"), at("spine01____head"), at("neck01____head"),
+                         at("spine05____head"),
+                         at("spine04____head"),
+                         at("spine03____head"),
+                         at("spine02____head"),
+                         at("spine01____head"),
+                         at("neck01____head"),
                          at("head____head")};
   for (const auto& [part, side] : {std::pair{kLegLeft, "L"}, std::pair{kLegRight, "R"}}) {
     const std::string s = side;
@@ -110,8 +113,8 @@ BodyAxes bodyAxes(const Skeleton& skeleton, const Vertices& joint_rest) {
   for (const auto& [part, side] : {std::pair{kArmLeft, "L"}, std::pair{kArmRight, "R"}}) {
     const std::string s = side;
     axes.chains[part] = {at("shoulder01." + s + "____head"), at("upperarm01." + s + "____head"),
-                         at("lowerarm01." + s + "____head"),
-                         at("wrist." + s + "____head"), at("finger3-3." + s)};
+                         at("lowerarm01." + s + "____head"), at("wrist." + s + "____head"),
+                         at("finger3-3." + s)};
   }
   return axes;
 }
@@ -122,8 +125,7 @@ struct Girth {
 };
 
 // The loop around the torso's axis (largest if several), else the largest torso loop.
-int torsoLoop(const std::vector<Loop>& loops, const std::vector<Part>& parts,
-              const Point2& axis) {
+int torsoLoop(const std::vector<Loop>& loops, const std::vector<Part>& parts, const Point2& axis) {
   int best = -1;
   double best_area = -1;
   for (size_t i = 0; i < loops.size(); ++i) {
@@ -190,8 +192,8 @@ double hipGirth(const Vertices& vertices, const Triangles& triangles, const Body
 BodyMeasurements measureBody(const Vertices& body_vertices, const Triangles& body_triangles,
                              const Skeleton& skeleton, const Vertices& joint_rest) {
   if (body_vertices.rows() == 0 || body_triangles.rows() == 0) {
-    throw Error("measureBody: empty mesh (" + std::to_string(body_vertices.rows()) +
-                " vertices, " + std::to_string(body_triangles.rows()) + " triangles)");
+    throw Error("measureBody: empty mesh (" + std::to_string(body_vertices.rows()) + " vertices, " +
+                std::to_string(body_triangles.rows()) + " triangles)");
   }
   if (body_vertices.rows() < kMakehumanBodyVertexCount) {
     throw Error("measureBody: " + std::to_string(body_vertices.rows()) +
@@ -215,11 +217,10 @@ BodyMeasurements measureBody(const Vertices& body_vertices, const Triangles& bod
   const double nipples_y =
       0.5 * (body_vertices(kNippleVertexLeft, 1) + body_vertices(kNippleVertexRight, 1));
   m.chest_girth_m =
-      lowerChestPlane(nipples_y,
-                      [&](double y) {
-                        return torsoGirth(body_vertices, body_triangles, axes, y, "nipples");
-                      },
-                      m.chest_level_y_m)
+      lowerChestPlane(
+          nipples_y,
+          [&](double y) { return torsoGirth(body_vertices, body_triangles, axes, y, "nipples"); },
+          m.chest_level_y_m)
           .perimeter;
 
   m.waist_level_y_m = body_vertices(kNavelVertex, 1);

@@ -6,7 +6,6 @@
 #pragma once
 
 #include <Eigen/Core>
-
 #include <vector>
 
 #include "body/makehuman.h"
@@ -55,13 +54,12 @@ inline constexpr int kMakehumanBodyVertexCount = 13380;
 //    loops of the arms and hands are left out.
 // Each section loop belongs to the limb whose skeleton chain passes nearest its centroid:
 // spine (hip joints' midpoint up to the head), left/right leg (hip, knee, ankle, toes),
-// left/right arm (top of the shoulder, shoulder joint, elbow, wrist, middle fingertip). When a section would run through
-// an armpit (a loop around the spine that also encloses an arm's axis, which only happens
-// for shapes whose nipples sit higher than the armpits), the chest plane is lowered in
-// 5 mm steps until the arm separates (by at most 10 cm).
-// Throws embody::Error on an empty mesh, an index out of range, too few vertices, a
-// joint_rest of the wrong size, a skeleton lacking the spine/limb joints used, or an open
-// mesh.
+// left/right arm (top of the shoulder, shoulder joint, elbow, wrist, middle fingertip). When a
+// section would run through an armpit (a loop around the spine that also encloses an arm's axis,
+// which only happens for shapes whose nipples sit higher than the armpits), the chest plane is
+// lowered in 5 mm steps until the arm separates (by at most 10 cm). Throws embody::Error on an
+// empty mesh, an index out of range, too few vertices, a joint_rest of the wrong size, a skeleton
+// lacking the spine/limb joints used, or an open mesh.
 BodyMeasurements measureBody(const Vertices& body_vertices, const Triangles& body_triangles,
                              const Skeleton& skeleton, const Vertices& joint_rest);
 

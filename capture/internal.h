@@ -64,9 +64,9 @@ class LiveFrameCounter {
   // kMaxBadFramesInARow in a row.
   CaptureStatus broken(const std::string& source) {
     if (++bad_in_a_row_ < kMaxBadFramesInARow) return {};
-    return makeStatus(CaptureStatus::Code::kCorrupt,
-                      source + ": " + std::to_string(bad_in_a_row_) +
-                          " broken frames in a row (after frame " + std::to_string(next_) + ")");
+    return makeStatus(CaptureStatus::Code::kCorrupt, source + ": " + std::to_string(bad_in_a_row_) +
+                                                         " broken frames in a row (after frame " +
+                                                         std::to_string(next_) + ")");
   }
 
  private:

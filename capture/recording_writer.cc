@@ -138,8 +138,8 @@ RecordingWriter::RecordingWriter(const std::filesystem::path& sidecar, Recording
   m.openOutput(m.video, "", m.options.video_codecs, defaultVideoCodecs(), true, r.video,
                m.video_codec);
   if (m.options.masks) {
-    m.openOutput(m.mask, "_mask", m.options.mask_codecs, defaultMaskCodecs(), false,
-                 r.mask_video, m.mask_codec);
+    m.openOutput(m.mask, "_mask", m.options.mask_codecs, defaultMaskCodecs(), false, r.mask_video,
+                 m.mask_codec);
   }
 }
 

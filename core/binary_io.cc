@@ -73,9 +73,7 @@ void readTag(std::istream& in, const FormatTag& tag, const std::string& what) {
   checkTag(magic, readU32(in, what, tag.name, "the version"), tag, what);
 }
 
-void writeU32(std::ostream& out, uint32_t v) {
-  out.write(reinterpret_cast<const char*>(&v), 4);
-}
+void writeU32(std::ostream& out, uint32_t v) { out.write(reinterpret_cast<const char*>(&v), 4); }
 
 uint32_t readU32(std::istream& in, const std::string& what, const char* name, const char* field) {
   uint32_t v = 0;

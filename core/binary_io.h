@@ -12,7 +12,8 @@
 
 namespace embody {
 
-static_assert(std::endian::native == std::endian::little, "embody's binary formats are little-endian");
+static_assert(std::endian::native == std::endian::little,
+              "embody's binary formats are little-endian");
 static_assert(sizeof(double) == 8 && sizeof(float) == 4);
 
 // A format's identity: `magic` is exactly 8 characters ("EMBODYDB"), `name` what an error

@@ -14,8 +14,8 @@ void PinholeCamera::lookAt(const Eigen::Vector3d& eye_in_world,
                            const Eigen::Vector3d& target_in_world,
                            const Eigen::Vector3d& up_in_world) {
   const Eigen::Vector3d z = (target_in_world - eye_in_world).normalized();  // forward
-  const Eigen::Vector3d x = z.cross(up_in_world).normalized();  // right (image x)
-  const Eigen::Vector3d y = z.cross(x);                          // down (image y)
+  const Eigen::Vector3d x = z.cross(up_in_world).normalized();              // right (image x)
+  const Eigen::Vector3d y = z.cross(x);                                     // down (image y)
   Eigen::Matrix3d world_from_cam_rotation;
   world_from_cam_rotation << x, y, z;
   cam_from_world.linear() = world_from_cam_rotation.transpose();

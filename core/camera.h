@@ -10,9 +10,9 @@
 namespace embody {
 
 struct PinholeCamera {
-  int width = 640;   // pixels
-  int height = 480;  // pixels
-  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();                  // intrinsics, pixels
+  int width = 640;                                                   // pixels
+  int height = 480;                                                  // pixels
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();                   // intrinsics, pixels
   Eigen::Isometry3d cam_from_world = Eigen::Isometry3d::Identity();  // rigid, metres
 
   // Camera with focal length `focal_px` and the principal point at the image centre.

@@ -153,7 +153,8 @@ HoleCaps capHoles(const Vertices& vertices, const Triangles& triangles) {
     }
   }
   caps.vertices.resize(static_cast<Eigen::Index>(centroids.size()), 3);
-  for (size_t k = 0; k < centroids.size(); ++k) caps.vertices.row(static_cast<Eigen::Index>(k)) = centroids[k];
+  for (size_t k = 0; k < centroids.size(); ++k)
+    caps.vertices.row(static_cast<Eigen::Index>(k)) = centroids[k];
   return caps;
 }
 
@@ -169,8 +170,8 @@ Mesh closeHoles(const Vertices& vertices, const Triangles& triangles) {
 
 double closedMeshVolume(const Vertices& vertices, const Triangles& closed_triangles) {
   if (vertices.rows() == 0 || closed_triangles.rows() == 0) {
-    throw Error("closedMeshVolume: empty mesh (" + std::to_string(vertices.rows()) +
-                " vertices, " + std::to_string(closed_triangles.rows()) + " triangles)");
+    throw Error("closedMeshVolume: empty mesh (" + std::to_string(vertices.rows()) + " vertices, " +
+                std::to_string(closed_triangles.rows()) + " triangles)");
   }
   checkTriangleIndices(vertices, closed_triangles, "closedMeshVolume");
   for (int t = 0; t < closed_triangles.rows(); ++t) {
@@ -208,15 +209,14 @@ double closedMeshVolume(const Vertices& vertices, const Triangles& closed_triang
 }
 
 std::vector<std::vector<Eigen::Vector2d>> horizontalSection(const Vertices& vertices,
-                                                            const Triangles& triangles,
-                                                            double y) {
+                                                            const Triangles& triangles, double y) {
   checkTriangleIndices(vertices, triangles, "horizontalSection");
   struct Segment {
     uint64_t from_edge, to_edge;
     Point2 from;
   };
   std::vector<Segment> segments;
-  std::unordered_map<uint64_t, int> by_start;  // crossing edge -> segment starting there
+  std::unordered_map<uint64_t, int> by_start;          // crossing edge -> segment starting there
   const auto crossing = [&](int a, int b) -> Point2 {  // a below, b above (or the reverse)
     const double ya = vertices(a, 1), yb = vertices(b, 1);
     const double t = (y - ya) / (yb - ya);
@@ -289,7 +289,8 @@ double convexHullPerimeter(const std::vector<Eigen::Vector2d>& points) {
   }
   hull.resize(k - 1);  // the last point repeats the first
   double perimeter = 0;
-  for (size_t i = 0; i < hull.size(); ++i) perimeter += (hull[(i + 1) % hull.size()] - hull[i]).norm();
+  for (size_t i = 0; i < hull.size(); ++i)
+    perimeter += (hull[(i + 1) % hull.size()] - hull[i]).norm();
   return perimeter;
 }
 

@@ -5,7 +5,6 @@
 #pragma once
 
 #include <Eigen/Core>
-
 #include <cstdint>
 #include <vector>
 
@@ -73,8 +72,7 @@ double closedMeshVolume(const Vertices& vertices, const Triangles& closed_triang
 // plane meets a hole of an open mesh) are left out. Throws embody::Error on an index out
 // of range.
 std::vector<std::vector<Eigen::Vector2d>> horizontalSection(const Vertices& vertices,
-                                                            const Triangles& triangles,
-                                                            double y);
+                                                            const Triangles& triangles, double y);
 
 // Stature of a rest-pose body: highest minus lowest y of the vertices the triangles use
 // (crown to sole; helper geometry outside the triangles is ignored). 0 for no triangles.

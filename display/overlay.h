@@ -14,7 +14,7 @@ namespace embody {
 // integers), drawn on top of the frame.
 struct Overlay {
   std::vector<Eigen::Vector2f> points_px;
-  cv::Scalar colour_bgr;   // 0..255 per channel
+  cv::Scalar colour_bgr;  // 0..255 per channel
   // Line width or point size: window pixels in the Viewer, image pixels in drawOverlays().
   float width = 2;
   bool closed = false;     // join the last point back to the first

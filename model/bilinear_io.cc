@@ -79,7 +79,8 @@ void putArrays(const ModelState& m, ByteWriter& w) {
   w.putArray(m.template_vertices.data(), static_cast<size_t>(V) * 3);  // row-major
   w.putArray(m.triangles.data(), static_cast<size_t>(F) * 3);
   std::vector<int32_t> full(V, -1);
-  for (int v = 0; v < V && v < static_cast<int>(m.full_vertex.size()); ++v) full[v] = m.full_vertex[v];
+  for (int v = 0; v < V && v < static_cast<int>(m.full_vertex.size()); ++v)
+    full[v] = m.full_vertex[v];
   w.putArray(full.data(), full.size());
   w.putArray(m.triangle_part.data(), m.triangle_part.size());
   w.putArray(m.core.data(), m.core.size());
@@ -195,8 +196,8 @@ void checkHeader(const ModelState& m, const HeaderCounts& n, const std::string& 
     if (n.part_components[q] > pose_limit) {
       throw Error(what + ": inconsistent header (part " + std::to_string(q) + " has " +
                   std::to_string(n.part_components[q]) +
-                  " components, the stored options ask for at most " +
-                  std::to_string(pose_limit) + ")");
+                  " components, the stored options ask for at most " + std::to_string(pose_limit) +
+                  ")");
     }
   }
 }
@@ -215,8 +216,8 @@ void checkSizeAndHash(const std::string& data, uint64_t header_end, int pose_dim
       throw Error(what + ": inconsistent header (part " + std::to_string(q) + ")");
     }
     triangle_sum += n.part_triangles[q];
-    expected += 8ull * (static_cast<uint64_t>(pose_dims) * n.part_triangles[q] + 1) *
-                n.part_components[q];
+    expected +=
+        8ull * (static_cast<uint64_t>(pose_dims) * n.part_triangles[q] + 1) * n.part_components[q];
   }
   if (n.rebuild_weights) expected += 8ull * n.F;
   expected += 8;  // the hash

@@ -68,9 +68,7 @@ class Learner {
     int pose;
   };
 
-  bool has(int j, int p) const {
-    return p >= 0 && h_.present[j][p] && db_.meshes[j][p].rows() > 0;
-  }
+  bool has(int j, int p) const { return p >= 0 && h_.present[j][p] && db_.meshes[j][p].rows() > 0; }
   void checkInputs();
   void buildTemplate();
   void collectSamples();
@@ -471,8 +469,7 @@ void Learner::clusterParts() {
     const Vertices& V = m_.template_vertices;
     for (int k = 0; k < F_; ++k) {
       const Eigen::RowVector3d c =
-          (V.row(m_.triangles(k, 0)) + V.row(m_.triangles(k, 1)) + V.row(m_.triangles(k, 2))) /
-          3.0;
+          (V.row(m_.triangles(k, 0)) + V.row(m_.triangles(k, 1)) + V.row(m_.triangles(k, 2))) / 3.0;
       for (int j = 0; j < 3; ++j)
         features(k, 3 * ns + j) = static_cast<float>(c(j) * posw * std::sqrt(ns));
     }
@@ -536,7 +533,8 @@ void Learner::posePca() {
                                                                   : options_.components_per_part;
     Eigen::VectorXd w(d);  // weights of the part's parameters
     for (size_t i = 0; i < part.triangles.size(); ++i) {
-      for (int c = 0; c < pd_; ++c) w(pd_ * i + c) = std::sqrt(m_.pose_w2(pd_ * part.triangles[i] + c));
+      for (int c = 0; c < pd_; ++c)
+        w(pd_ * i + c) = std::sqrt(m_.pose_w2(pd_ * part.triangles[i] + c));
     }
     PcaResult fit;
     if (part_count_ == 1) {

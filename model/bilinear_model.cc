@@ -111,7 +111,8 @@ void ModelState::setShape(ShapeState& st, int k, const double* s) const {
   st.rel[k] = fastRotationExp(Vec3(s[0], s[1], s[2]));
   st.rot[k] = st.rel[k] * Q(k);
   st.def[k] = expSym2(s + 3);
-  if (pose_dims == 9) st.none_cols[k].noalias() = Q(k).transpose() * st.rot[k].leftCols<2>() * st.def[k];
+  if (pose_dims == 9)
+    st.none_cols[k].noalias() = Q(k).transpose() * st.rot[k].leftCols<2>() * st.def[k];
 }
 void ModelState::shapeParams(const Mat3& rel, const Mat2& def, double* s) {
   const Vec3 r = rotationLog(rel);
@@ -121,8 +122,8 @@ void ModelState::shapeParams(const Mat3& rel, const Mat2& def, double* s) {
 // Pose residual of a body-frame triangle (R canonical -> body, deformation abc) against
 // shape k of `st`, into p (pose_dims). world_r / sym (optional) receive log R_p in
 // world axes and the conjugated stretch, whatever the frame.
-void ModelState::extractPose(const ShapeState& st, int k, const Mat3& R, const Vec3& abc,
-                             double* p, Vec3* world_r, Mat2* sym_out) const {
+void ModelState::extractPose(const ShapeState& st, int k, const Mat3& R, const Vec3& abc, double* p,
+                             Vec3* world_r, Mat2* sym_out) const {
   const Mat2 M2 = sym2(abc) * safeInverse(st.def[k]);
   double c, s;
   Mat2 sym;
@@ -145,7 +146,8 @@ void ModelState::composeMap(const ShapeState& st, int k, const double* p, Mat3& 
   const Vec3 r(p[0], p[1], p[2]);
   Eigen::Matrix<double, 3, 2> cols;
   if (pose_dims == 6) {
-    const Mat3 Rp = fastRotationExp(options.pose_frame == PoseFrame::kFull ? Vec3(st.rel[k] * r) : r);
+    const Mat3 Rp =
+        fastRotationExp(options.pose_frame == PoseFrame::kFull ? Vec3(st.rel[k] * r) : r);
     const Mat2 SD = expSym2(p + 3) * st.def[k];
     cols.noalias() = (Rp * st.rot[k].leftCols<2>()) * SD;
   } else {
@@ -379,7 +381,8 @@ void ModelState::shapeEstimate(Scratch& ws, const Eigen::VectorXd& y, Eigen::Vec
       dev2 += shape_w2(kShapeDims * k + c) * d * d;
     }
     const double w = cond * cond / (1 + dev2 / (kRobustScale * kRobustScale));
-    for (int c = 0; c < kShapeDims; ++c) omega(kShapeDims * k + c) = w * shape_w2(kShapeDims * k + c);
+    for (int c = 0; c < kShapeDims; ++c)
+      omega(kShapeDims * k + c) = w * shape_w2(kShapeDims * k + c);
   }
 }
 
@@ -418,9 +421,8 @@ void ModelState::shapeStep(Scratch& ws, const Eigen::VectorXd& y, Eigen::VectorX
 
 void ModelState::checkMesh(const Vertices& mesh, const char* who) const {
   if (mesh.rows() != template_vertices.rows()) {
-    throw Error(std::string("BilinearModel::") + who + ": mesh has " +
-                std::to_string(mesh.rows()) + " vertices, the model's topology " +
-                std::to_string(template_vertices.rows()));
+    throw Error(std::string("BilinearModel::") + who + ": mesh has " + std::to_string(mesh.rows()) +
+                " vertices, the model's topology " + std::to_string(template_vertices.rows()));
   }
   if (!mesh.allFinite()) throw Error(std::string("BilinearModel::") + who + ": mesh is not finite");
 }
@@ -435,9 +437,8 @@ double largestChange(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
 }
 }  // namespace
 
-ProjectionResult ModelState::project(Scratch& ws, const Vertices& mesh,
-                                     const ProjectionOptions& po, Eigen::VectorXd& x,
-                                     Eigen::VectorXd& y, Mat3& G) const {
+ProjectionResult ModelState::project(Scratch& ws, const Vertices& mesh, const ProjectionOptions& po,
+                                     Eigen::VectorXd& x, Eigen::VectorXd& y, Mat3& G) const {
   prepare(ws);
   meshFrames(ws, mesh, ws.R_world, ws.mesh_def);
   x = Eigen::VectorXd::Zero(shape_basis.cols());
@@ -685,7 +686,6 @@ double BilinearModel::poseExplainedVariance() const {
   }
   return total > 0 ? held / total : 1.0;
 }
-
 
 BilinearModel::BilinearModel() : impl_(std::make_unique<Impl>()) {}
 BilinearModel::~BilinearModel() = default;

@@ -21,9 +21,9 @@
 #include <string>
 #include <vector>
 
-#include "model/database.h"
 #include "core/body_measurements.h"
 #include "core/mesh.h"
+#include "model/database.h"
 #include "model/triangle_frames.h"
 
 namespace embody {
@@ -108,9 +108,9 @@ struct ProjectionOptions {
 inline constexpr ProjectionOptions kShapeProjectionDefaults{30, 1e-7};
 
 struct ProjectionResult {
-  int iterations = 0;        // rounds run, 1..max_iterations
-  double last_change = 0;    // the largest coefficient change of the last round
-  bool converged = false;    // last_change < tolerance
+  int iterations = 0;      // rounds run, 1..max_iterations
+  double last_change = 0;  // the largest coefficient change of the last round
+  bool converged = false;  // last_change < tolerance
 };
 
 class BilinearModel {

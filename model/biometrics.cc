@@ -294,9 +294,9 @@ BodyMeasurements measureTrackingBody(const Vertices& vertices, const Triangles& 
 
   // Chest at the nipples, moved down while the plane would run through an armpit.
   m.chest_girth_m =
-      lowerChestPlane(nipples_y,
-                      [&](double y) { return torsoSection(cv, ct, landmarks, y, "nipples"); },
-                      m.chest_level_y_m)
+      lowerChestPlane(
+          nipples_y, [&](double y) { return torsoSection(cv, ct, landmarks, y, "nipples"); },
+          m.chest_level_y_m)
           .perimeter;
 
   m.waist_level_y_m = navel_y;

@@ -47,8 +47,6 @@ struct TrackingLandmarks {
   bool operator==(const TrackingLandmarks&) const = default;
 };
 
-
-
 // measureBody's measurements, on a rest-pose (A-pose) mesh of the tracking topology,
 // without a skeleton. `vertices`: #V x 3 (e.g. TrackingTopology::select of a shaped
 // body, or BilinearModel::synthesize in the rest pose); `triangles` the topology's.

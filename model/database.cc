@@ -1,9 +1,8 @@
 #include "model/database.h"
 
-#include <nlohmann/json.hpp>
-
 #include <cstring>
 #include <fstream>
+#include <nlohmann/json.hpp>
 
 #include "core/binary_io.h"
 #include "core/error.h"
@@ -139,8 +138,7 @@ DatabaseWriter::DatabaseWriter(const fs::path& file, const DatabaseHeader& heade
   writeU32(impl_->out, static_cast<uint32_t>(text.size()));
   impl_->out.write(text.data(), static_cast<std::streamsize>(text.size()));
   const Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor> triangles = header.triangles;
-  impl_->out.write(reinterpret_cast<const char*>(triangles.data()),
-                   sizeof(int) * triangles.size());
+  impl_->out.write(reinterpret_cast<const char*>(triangles.data()), sizeof(int) * triangles.size());
   std::vector<int> full_vertex = header.full_vertex;
   full_vertex.resize(header.vertex_count, -1);
   impl_->out.write(reinterpret_cast<const char*>(full_vertex.data()),
@@ -167,7 +165,8 @@ void DatabaseWriter::append(const Vertices& vertices,
   }
   auto& buffer = impl_->buffer;
   buffer.resize(vertices.size());
-  for (Eigen::Index i = 0; i < vertices.size(); ++i) buffer[i] = static_cast<float>(vertices.data()[i]);
+  for (Eigen::Index i = 0; i < vertices.size(); ++i)
+    buffer[i] = static_cast<float>(vertices.data()[i]);
   impl_->out.write(reinterpret_cast<const char*>(buffer.data()), sizeof(float) * buffer.size());
   buffer.clear();
   for (const auto& q : bone_rotations) {
@@ -218,8 +217,8 @@ Database readDatabase(const fs::path& file) {
       auto& q = db.poses[s][p];
       q.resize(bones);
       for (size_t b = 0; b < bones; ++b) {
-        q[b] = Eigen::Quaterniond(pose_buffer[4 * b + 3], pose_buffer[4 * b], pose_buffer[4 * b + 1],
-                                  pose_buffer[4 * b + 2]);
+        q[b] = Eigen::Quaterniond(pose_buffer[4 * b + 3], pose_buffer[4 * b],
+                                  pose_buffer[4 * b + 1], pose_buffer[4 * b + 2]);
       }
     }
   }

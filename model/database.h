@@ -18,13 +18,11 @@
 //     float32 bone_rotations [#bones x 4]   (x, y, z, w; the exact pose, for ground truth)
 #pragma once
 
-#include <nlohmann/json_fwd.hpp>
-
 #include <Eigen/Geometry>
-
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
 

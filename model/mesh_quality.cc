@@ -1,7 +1,5 @@
 #include "model/mesh_quality.h"
 
-#include "core/mesh_geometry.h"
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -10,6 +8,7 @@
 #include <numeric>
 
 #include "core/error.h"
+#include "core/mesh_geometry.h"
 #include "core/union_find.h"
 
 namespace embody {
@@ -286,8 +285,7 @@ int64_t SurfaceDistance::cellId(int x, int y, int z) const {
   return (static_cast<int64_t>(z) * dims_[1] + y) * dims_[0] + x;
 }
 
-double SurfaceDistance::distance(const Eigen::Vector3d& p, double good_enough,
-                                 int* nearest) const {
+double SurfaceDistance::distance(const Eigen::Vector3d& p, double good_enough, int* nearest) const {
   if (nearest) *nearest = -1;
   if (items_.empty()) return std::numeric_limits<double>::infinity();
   const std::array<int, 3> c{cellOf(p, 0), cellOf(p, 1), cellOf(p, 2)};

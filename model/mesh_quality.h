@@ -4,12 +4,11 @@
 // Metres.
 #pragma once
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <array>
 #include <cstdint>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "core/mesh.h"
 
@@ -26,21 +25,21 @@ double triangleMinAngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                            const Eigen::Vector3d& c);
 
 struct MeshQuality {
-  int vertex_count = 0;               // vertices referenced by a triangle
+  int vertex_count = 0;  // vertices referenced by a triangle
   int triangle_count = 0;
-  int edge_count = 0;                 // vertex_count - edge_count + triangle_count is the
-                                      // Euler characteristic (2 - 2 genus - boundary loops)
-  double min_angle_deg = 0;           // over all triangles
-  double max_aspect_ratio = 0;        // see triangleAspectRatio
+  int edge_count = 0;           // vertex_count - edge_count + triangle_count is the
+                                // Euler characteristic (2 - 2 genus - boundary loops)
+  double min_angle_deg = 0;     // over all triangles
+  double max_aspect_ratio = 0;  // see triangleAspectRatio
   double min_area_m2 = 0;
   double max_area_m2 = 0;
   // A repeated corner index, or area <= 1e-6 * (longest edge)^2 (thinner than a
   // millionth of its length; min angle below about 1e-4 degrees).
   int degenerate_triangles = 0;
-  int non_manifold_edges = 0;         // edges of more than two triangles
-  int non_manifold_vertices = 0;      // vertices whose triangles form more than one fan
-  int boundary_loops = 0;             // connected sets of boundary (one-triangle) edges
-  int connected_components = 0;       // of triangles sharing vertices
+  int non_manifold_edges = 0;     // edges of more than two triangles
+  int non_manifold_vertices = 0;  // vertices whose triangles form more than one fan
+  int boundary_loops = 0;         // connected sets of boundary (one-triangle) edges
+  int connected_components = 0;   // of triangles sharing vertices
   // No edge is traversed twice in the same direction (so the normals of neighbouring
   // triangles agree); false on any non-manifold edge.
   bool consistently_oriented = false;

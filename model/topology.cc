@@ -1,8 +1,8 @@
 #include "model/topology.h"
 
-#include <Eigen/Geometry>
 #include <meshoptimizer.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -25,15 +25,15 @@ namespace {
 using Tri = std::array<int, 3>;
 
 // Tuning of the repair (not options: they trade quality margin against fidelity).
-constexpr int kRelocateRings = 2;            // candidate positions: full-mesh rings around
-constexpr double kRelocateUntil = 1.5;       // first stage: move vertices whose star scores
-                                             // below this (a margin over the bounds)
-constexpr double kMaxNormalTurnDeg = 45;     // a flip/move/collapse turns no triangle more
-constexpr double kReliableNormalDeg = 5;     // slivers' normals do not constrain changes
-constexpr double kMinGain = 1e-4;            // score gain that counts as an improvement
-constexpr double kTolerated = 0.05;          // score loss tolerated for fewer bad triangles
-constexpr size_t kEscapeOptions = 40;        // changes tried per stuck triangle
-constexpr double kEscapeFromStage = 8;       // tolerance stages that end with escape()
+constexpr int kRelocateRings = 2;         // candidate positions: full-mesh rings around
+constexpr double kRelocateUntil = 1.5;    // first stage: move vertices whose star scores
+                                          // below this (a margin over the bounds)
+constexpr double kMaxNormalTurnDeg = 45;  // a flip/move/collapse turns no triangle more
+constexpr double kReliableNormalDeg = 5;  // slivers' normals do not constrain changes
+constexpr double kMinGain = 1e-4;         // score gain that counts as an improvement
+constexpr double kTolerated = 0.05;       // score loss tolerated for fewer bad triangles
+constexpr size_t kEscapeOptions = 40;     // changes tried per stuck triangle
+constexpr double kEscapeFromStage = 8;    // tolerance stages that end with escape()
 constexpr int kMaxRounds = 40;
 // Surface tolerance of the repair, in units of max_repair_deviation_m: first strict, then
 // looser only where triangles still miss the bounds.
@@ -42,7 +42,7 @@ constexpr std::array<double, 5> kToleranceStages{1, 2, 4, 8,
 
 // The full mesh's connectivity: vertex neighbours, and its boundary loops as next/prev.
 struct FullMesh {
-  std::vector<std::vector<int>> neighbours;  // empty for vertices of no triangle
+  std::vector<std::vector<int>> neighbours;       // empty for vertices of no triangle
   std::vector<int> boundary_next, boundary_prev;  // -1 off the boundary
   bool onBoundary(int v) const { return boundary_next[v] >= 0; }
 };
@@ -202,9 +202,9 @@ class Repair {
     if (base < 1) return base - 2;
     double worst = base;
     for (const Vertices* example : examples_) {
-      worst = std::min(worst, shapeScore(example->row(a), example->row(b), example->row(c),
-                                         options_.example_min_angle_deg,
-                                         options_.example_max_aspect));
+      worst =
+          std::min(worst, shapeScore(example->row(a), example->row(b), example->row(c),
+                                     options_.example_min_angle_deg, options_.example_max_aspect));
     }
     return worst;
   }
@@ -245,7 +245,8 @@ class Repair {
   bool keepsNormals(const Change& change) const {
     Eigen::Vector3d region = Eigen::Vector3d::Zero();
     for (const auto& [t, corners] : change) {
-      if (alive_[t]) region += (pos(tri_[t][1]) - pos(tri_[t][0])).cross(pos(tri_[t][2]) - pos(tri_[t][0]));
+      if (alive_[t])
+        region += (pos(tri_[t][1]) - pos(tri_[t][0])).cross(pos(tri_[t][2]) - pos(tri_[t][0]));
     }
     if (region.norm() > 0) region.normalize();
     for (const auto& [t, corners] : change) {
@@ -436,8 +437,8 @@ class Repair {
     const Eigen::Vector3d m1 = normal(n1), m2 = normal(n2);
     Eigen::Vector3d o1 = reliableNormal(tri_[t1]), o2 = reliableNormal(o);
     if (o1.isZero() && o2.isZero()) o1 = (normal(tri_[t1]) + normal(o)).normalized();
-    if (turnsTooFar(m1, o1) || turnsTooFar(m1, o2) || turnsTooFar(m2, o1) ||
-        turnsTooFar(m2, o2) || turnsTooFar(m1, m2)) {
+    if (turnsTooFar(m1, o1) || turnsTooFar(m1, o2) || turnsTooFar(m2, o1) || turnsTooFar(m2, o2) ||
+        turnsTooFar(m1, m2)) {
       return false;
     }
     return apply({{t1, n1}, {t2, n2}});
@@ -693,8 +694,8 @@ class Repair {
     std::vector<double> distance, score;
   };
   State save() const {
-    return {tri_,   alive_, used_,  flip_dirty_, collapse_dirty_, move_dirty_,
-            vt_,    owned_, owner_, distance_,   score_};
+    return {tri_, alive_, used_,  flip_dirty_, collapse_dirty_, move_dirty_,
+            vt_,  owned_, owner_, distance_,   score_};
   }
   void restore(State&& s) {
     tri_ = std::move(s.tri);
@@ -854,14 +855,14 @@ std::vector<Tri> simplify(const Vertices& vertices, const std::vector<float>& po
     const size_t target = std::clamp<int64_t>(static_cast<int64_t>(target_indices) + 6 * step, 3,
                                               static_cast<int64_t>(indices.size()));
     float error = 0;
-    const size_t n = meshopt_simplify(out.data(), indices.data(), indices.size(),
-                                      positions.data(), vertices.rows(), 3 * sizeof(float),
-                                      target, static_cast<float>(options.max_error), flags, &error);
+    const size_t n = meshopt_simplify(out.data(), indices.data(), indices.size(), positions.data(),
+                                      vertices.rows(), 3 * sizeof(float), target,
+                                      static_cast<float>(options.max_error), flags, &error);
     std::vector<Tri> tris;
     tris.reserve(n / 3);
     for (size_t i = 0; i + 2 < n; i += 3) {
-      tris.push_back({static_cast<int>(out[i]), static_cast<int>(out[i + 1]),
-                      static_cast<int>(out[i + 2])});
+      tris.push_back(
+          {static_cast<int>(out[i]), static_cast<int>(out[i + 1]), static_cast<int>(out[i + 2])});
     }
     tris = dropPinchedParts(vertices, tris, input.connected_components);
     if (sameTopology(measureMeshQuality(vertices, toTriangles(tris)), input)) return tris;
@@ -1038,8 +1039,8 @@ TrackingTopology buildTrackingTopology(const Vertices& body_vertices,
                 std::to_string(input.non_manifold_vertices) + " non-manifold vertices)");
   }
 
-  const std::vector<Tri> best = simplifyAndRepair(body_vertices, example_ptrs, full, positions,
-                                                   indices, input, options);
+  const std::vector<Tri> best =
+      simplifyAndRepair(body_vertices, example_ptrs, full, positions, indices, input, options);
   if (best.empty()) {
     throw Error("buildTrackingTopology: meshoptimizer gave no manifold mesh near " +
                 std::to_string(options.target_vertices) + " vertices");

@@ -19,13 +19,13 @@ namespace embody {
 
 struct DatabaseOptions {
   int subjects = 100;
-  int poses = 38;                 // the first `poses` of databasePoseNames()
+  int poses = 38;  // the first `poses` of databasePoseNames()
   uint64_t seed = 1;
-  double drop_fraction = 0.0;     // share of (subject, pose) pairs left out (missing scans)
-  double pose_jitter_deg = 5.0;   // s.d. of each axis of the per-subject joint rotation
-  bool full_resolution = false;   // the 13380-vertex body instead of the tracking mesh
+  double drop_fraction = 0.0;    // share of (subject, pose) pairs left out (missing scans)
+  double pose_jitter_deg = 5.0;  // s.d. of each axis of the per-subject joint rotation
+  bool full_resolution = false;  // the 13380-vertex body instead of the tracking mesh
   TrackingTopologyOptions topology;
-  PopulationOptions population;   // subjects and seed are taken from above
+  PopulationOptions population;  // subjects and seed are taken from above
   // CMU clips (BVH) to sample frames from, and how many frames per clip; the held-out
   // clip is never used here (it tests novel poses).
   std::filesystem::path mocap_dir;
@@ -36,7 +36,8 @@ struct DatabaseOptions {
 
 // The pose list: "rest", the package's poses in name order, then "<clip>@<frame>" for
 // the sampled mocap frames (when mocap_dir holds clips).
-std::vector<std::string> databasePoseNames(const MakehumanData& data, const DatabaseOptions& options);
+std::vector<std::string> databasePoseNames(const MakehumanData& data,
+                                           const DatabaseOptions& options);
 
 // The bones that get per-subject variation (spine, neck, head, clavicles, arms, legs, feet).
 std::vector<int> variedBones(const Skeleton& skeleton);

@@ -1,18 +1,17 @@
 #include "synth/model_evaluation.h"
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <chrono>
+#include <nlohmann/json.hpp>
 #include <set>
 
-#include "model/biometrics.h"
 #include "body/body.h"
 #include "body/bvh.h"
 #include "core/error.h"
+#include "model/biometrics.h"
 #include "synth/database_builder.h"
-#include "synth/shape_json.h"
 #include "synth/makehuman_tracking.h"
+#include "synth/shape_json.h"
 
 namespace embody {
 namespace {
@@ -85,7 +84,8 @@ class BiometricSum {
   BiometricErrors mean() const {
     BiometricErrors e = e_;
     if (e.subjects == 0) return e;
-    for (double* v : {&e.height_cm, &e.weight_kg, &e.chest_cm, &e.waist_cm, &e.hip_cm}) *v /= e.subjects;
+    for (double* v : {&e.height_cm, &e.weight_kg, &e.chest_cm, &e.waist_cm, &e.hip_cm})
+      *v /= e.subjects;
     return e;
   }
 
@@ -120,7 +120,12 @@ class Evaluator {
   Evaluator(const MakehumanData& data, const Database& db, const BilinearModel& model,
             const EvaluationOptions& options,
             const std::function<void(const char*, int, int)>& progress)
-      : data_(data), db_(db), h_(db.header), model_(model), options_(options), progress_(progress) {}
+      : data_(data),
+        db_(db),
+        h_(db.header),
+        model_(model),
+        options_(options),
+        progress_(progress) {}
 
   ModelEvaluation run() {
     const auto start = Clock::now();
@@ -187,7 +192,8 @@ void Evaluator::checkTopology() const {
                 " vertices, " + std::to_string(model_.triangleCount()) + " triangles)");
   }
   if (h_.full_vertex != model_.fullVertex()) {
-    throw Error("evaluation: the database's vertices map to other full-body vertices than the model's");
+    throw Error(
+        "evaluation: the database's vertices map to other full-body vertices than the model's");
   }
 }
 
@@ -204,8 +210,10 @@ void Evaluator::pickHeldOut() {
     result_.held_out = options_.held_out;
   }
   if (result_.held_out.size() < 2) {
-    throw Error("evaluation: needs at least two held-out subjects (transfer goes between two); the database has " +
-                std::to_string(result_.held_out.size()) + " subjects the model was not trained on");
+    throw Error(
+        "evaluation: needs at least two held-out subjects (transfer goes between two); the "
+        "database has " +
+        std::to_string(result_.held_out.size()) + " subjects the model was not trained on");
   }
   const auto rest_it = std::find(h_.pose_names.begin(), h_.pose_names.end(), "rest");
   if (rest_it == h_.pose_names.end()) throw Error("evaluation: the database has no 'rest' pose");
@@ -215,15 +223,17 @@ void Evaluator::pickHeldOut() {
 void Evaluator::loadSubjects() {
   const int N = static_cast<int>(h_.subjects.size());
   for (int j : result_.held_out) {
-    if (j < 0 || j >= N) throw Error("evaluation: held-out subject " + std::to_string(j) + " is not in the database");
+    if (j < 0 || j >= N)
+      throw Error("evaluation: held-out subject " + std::to_string(j) + " is not in the database");
     if (!h_.present[j][rest_]) {
-      throw Error("evaluation: held-out subject " + std::to_string(h_.subjects[j].id) + " lacks its rest mesh");
+      throw Error("evaluation: held-out subject " + std::to_string(h_.subjects[j].id) +
+                  " lacks its rest mesh");
     }
     HeldOutSubject s;
     s.index = j;
     s.id = h_.subjects[j].id;
     s.body = shapeBody(data_, shapeFromJson(nlohmann::json::parse(h_.subjects[j].parameters_json),
-                                           "database subject " + std::to_string(s.id)));
+                                            "database subject " + std::to_string(s.id)));
     s.rest = db_.meshes[j][rest_];
     subjects_.push_back(std::move(s));
   }
@@ -235,21 +245,25 @@ void Evaluator::loadSubjects() {
 // Subject s's rest body (tracking vertices) skinned with the MakeHuman skeleton.
 void Evaluator::skinned(const HeldOutSubject& s, const std::vector<Eigen::Quaterniond>& rotations,
                         Vertices& out) {
-  for (int v = 0; v < h_.vertex_count; ++v) rest_tracking_.row(v) = s.body.rest_vertices.row(h_.full_vertex[v]);
+  for (int v = 0; v < h_.vertex_count; ++v)
+    rest_tracking_.row(v) = s.body.rest_vertices.row(h_.full_vertex[v]);
   BodyPose pose = BodyPose::rest(data_.skeleton);
   if (rotations.size() != pose.bone_rotations.size()) {
     throw Error("evaluation: the database's poses have " + std::to_string(rotations.size()) +
-                " bone rotations, the MakeHuman skeleton " + std::to_string(pose.bone_rotations.size()));
+                " bone rotations, the MakeHuman skeleton " +
+                std::to_string(pose.bone_rotations.size()));
   }
   pose.bone_rotations = rotations;
-  skinPoints(rest_tracking_, skin_, skinningTransforms(data_.skeleton, s.body.joint_rest, pose), out);
+  skinPoints(rest_tracking_, skin_, skinningTransforms(data_.skeleton, s.body.joint_rest, pose),
+             out);
 }
 
 // Each held-out subject's shape, from its rest mesh, and its measurements.
 void Evaluator::fitShapes() {
   shapes_.resize(H_);
   rest_poses_.resize(H_);
-  for (int i = 0; i < H_; ++i) model_.project(subjects_[i].rest, workspace_, shapes_[i], rest_poses_[i]);
+  for (int i = 0; i < H_; ++i)
+    model_.project(subjects_[i].rest, workspace_, shapes_[i], rest_poses_[i]);
   const TrackingLandmarks landmarks = trackingLandmarks(data_, h_.full_vertex);
   BiometricSum measured, regressed;
   Vertices rest_mesh;
@@ -259,7 +273,8 @@ void Evaluator::fitShapes() {
         "database subject " + std::to_string(subjects_[i].id));
     model_.synthesize(shapes_[i], model_.restPose(), workspace_, rest_mesh);
     measured.add(measureTrackingBody(rest_mesh, model_.triangles(), landmarks), truth);
-    if (model_.hasMeasurementRegressor()) regressed.add(model_.predictMeasurements(shapes_[i]), truth);
+    if (model_.hasMeasurementRegressor())
+      regressed.add(model_.predictMeasurements(shapes_[i]), truth);
   }
   result_.measured_biometrics = measured.mean();
   result_.regressed_biometrics = regressed.mean();
@@ -267,8 +282,9 @@ void Evaluator::fitShapes() {
 
 // Mesh `mesh` of held-out subject a (exact bone rotations `rotations`): reconstruction,
 // and transfer onto the next held-out subject.
-void Evaluator::measure(int a, const Vertices& mesh, const std::vector<Eigen::Quaterniond>& rotations,
-                        ErrorSet& recon, ErrorSet& transfer, ErrorSet& offsets) {
+void Evaluator::measure(int a, const Vertices& mesh,
+                        const std::vector<Eigen::Quaterniond>& rotations, ErrorSet& recon,
+                        ErrorSet& transfer, ErrorSet& offsets) {
   const auto t0 = Clock::now();
   model_.project(mesh, workspace_, x_, y_, &world_from_body_);
   projection_ms_.push_back(msSince(t0));
@@ -288,7 +304,8 @@ void Evaluator::seenPoses() {
   for (int p = 0; p < static_cast<int>(h_.pose_names.size()); ++p) {
     if (p != rest_) candidates.push_back(p);
   }
-  const std::vector<int> picks = evenlySpaced(static_cast<int>(candidates.size()), options_.seen_poses_per_subject);
+  const std::vector<int> picks =
+      evenlySpaced(static_cast<int>(candidates.size()), options_.seen_poses_per_subject);
   int done = 0;
   for (int a = 0; a < H_; ++a) {
     const int j = subjects_[a].index;
@@ -308,7 +325,8 @@ void Evaluator::novelPoses() {
   world.pose_jitter_deg = options_.pose_jitter_deg;
   world.mocap_dir = options_.mocap_dir;
   const std::filesystem::path clip_file = options_.mocap_dir / (options_.held_out_clip + ".bvh");
-  if (!options_.mocap_dir.empty() && options_.novel_clip_frames > 0 && std::filesystem::exists(clip_file)) {
+  if (!options_.mocap_dir.empty() && options_.novel_clip_frames > 0 &&
+      std::filesystem::exists(clip_file)) {
     const BvhClip clip = readBvh(clip_file);
     for (int f : evenlySpaced(clip.frameCount(), options_.novel_clip_frames)) {
       result_.novel_poses.push_back(options_.held_out_clip + "@" + std::to_string(f));
@@ -316,14 +334,16 @@ void Evaluator::novelPoses() {
   }
   std::vector<std::string> makehuman_poses;
   for (const auto& [name, pose] : data_.poses) makehuman_poses.push_back(name);
-  for (int i : evenlySpaced(static_cast<int>(makehuman_poses.size()), options_.novel_jitter_poses)) {
+  for (int i :
+       evenlySpaced(static_cast<int>(makehuman_poses.size()), options_.novel_jitter_poses)) {
     result_.novel_poses.push_back(makehuman_poses[i]);
   }
   Vertices mesh;
   int done = 0;
   for (int a = 0; a < H_; ++a) {
     for (const std::string& name : result_.novel_poses) {
-      const BodyPose pose = subjectPose(data_, world, name, subjects_[a].id, subjects_[a].body.joint_rest);
+      const BodyPose pose =
+          subjectPose(data_, world, name, subjects_[a].id, subjects_[a].body.joint_rest);
       skinned(subjects_[a], pose.bone_rotations, mesh);
       measure(a, mesh, pose.bone_rotations, recon_novel_, transfer_novel_, offset_novel_);
     }
@@ -351,7 +371,8 @@ void Evaluator::timeSynthesis() {
     model_.synthesize(shapes_[0], pose, workspace_, rebuilt_);
     same_shape.push_back(msSince(t0));
     t0 = Clock::now();
-    model_.synthesize(shapes_[1 + r % (H_ - 1)], pose, workspace_, rebuilt_);  // never shapes_[0]: a new body
+    model_.synthesize(shapes_[1 + r % (H_ - 1)], pose, workspace_,
+                      rebuilt_);  // never shapes_[0]: a new body
     new_shape.push_back(msSince(t0));
   }
   result_.synthesis_ms = median(same_shape);

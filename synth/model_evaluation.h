@@ -23,18 +23,18 @@
 #include <string>
 #include <vector>
 
+#include "body/makehuman.h"
 #include "model/bilinear_model.h"
 #include "model/database.h"
-#include "body/makehuman.h"
 
 namespace embody {
 
 struct EvaluationOptions {
-  std::vector<int> held_out;      // database subject indices; empty: those not trained on
-  int seen_poses_per_subject = 16;   // database poses per held-out subject, evenly spaced
-  int novel_clip_frames = 8;         // frames of the held-out clip, evenly spaced
-  int novel_jitter_poses = 8;        // MakeHuman poses with fresh variation, evenly spaced
-  std::filesystem::path mocap_dir;   // holds <held_out_clip>.bvh; empty: no clip frames
+  std::vector<int> held_out;        // database subject indices; empty: those not trained on
+  int seen_poses_per_subject = 16;  // database poses per held-out subject, evenly spaced
+  int novel_clip_frames = 8;        // frames of the held-out clip, evenly spaced
+  int novel_jitter_poses = 8;       // MakeHuman poses with fresh variation, evenly spaced
+  std::filesystem::path mocap_dir;  // holds <held_out_clip>.bvh; empty: no clip frames
   std::string held_out_clip = "cmu_12_03";
   double pose_jitter_deg = 5.0;      // the database's per-subject variation
   uint64_t novel_seed = 0x9e3779b9;  // the fresh variation's seed (not the database's)
@@ -61,12 +61,12 @@ struct ModelEvaluation {
   // on synthesize(x, rest) (model/biometrics.h measureTrackingBody), and predicted from x
   // by the model's linear regressor.
   BiometricErrors measured_biometrics, regressed_biometrics;
-  std::vector<int> held_out;              // database subject indices
-  std::vector<std::string> novel_poses;   // names of the novel poses used
-  double synthesis_ms = 0;                // median, a new pose of a known body
-  double synthesis_new_shape_ms = 0;      // median, a new shape and pose
-  double projection_ms = 0;               // median, project (x and y) one mesh
-  double seconds = 0;                     // the whole evaluation
+  std::vector<int> held_out;             // database subject indices
+  std::vector<std::string> novel_poses;  // names of the novel poses used
+  double synthesis_ms = 0;               // median, a new pose of a known body
+  double synthesis_new_shape_ms = 0;     // median, a new shape and pose
+  double projection_ms = 0;              // median, project (x and y) one mesh
+  double seconds = 0;                    // the whole evaluation
 };
 
 // Throws embody::Error when the database does not match the model (topology), when no

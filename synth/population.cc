@@ -19,10 +19,10 @@ struct Summary {
   double stature_mean, stature_sd, weight_mean, weight_sd, stature_weight_r;
   double chest_mean, chest_sd, waist_mean, waist_sd, hip_mean, hip_sd, age_mean, age_sd;
 };
-constexpr Summary kAnsurMale{1.7562, 0.0685, 85.52, 14.22, 0.469, 1.0587, 0.0874,
-                             0.9406, 0.1117, 1.0195, 0.0767, 30.2, 8.8};
-constexpr Summary kAnsurFemale{1.6285, 0.0642, 67.76, 10.98, 0.533, 0.9469, 0.0827,
-                               0.8609, 0.0999, 1.0212, 0.0759, 28.9, 8.3};
+constexpr Summary kAnsurMale{1.7562, 0.0685, 85.52,  14.22,  0.469, 1.0587, 0.0874,
+                             0.9406, 0.1117, 1.0195, 0.0767, 30.2,  8.8};
+constexpr Summary kAnsurFemale{1.6285, 0.0642, 67.76,  10.98,  0.533, 0.9469, 0.0827,
+                               0.8609, 0.0999, 1.0212, 0.0759, 28.9,  8.3};
 
 std::vector<std::string> splitCsv(const std::string& line) {
   std::vector<std::string> cells;
@@ -71,8 +71,8 @@ std::vector<Anthropometry> readAnsurFile(const fs::path& file, bool male) {
     };
     Anthropometry person;
     person.male = male;
-    person.stature_m = number(stature, "stature") * 1e-3;     // mm
-    person.weight_kg = number(weight, "weightkg") * 0.1;      // units of 0.1 kg
+    person.stature_m = number(stature, "stature") * 1e-3;  // mm
+    person.weight_kg = number(weight, "weightkg") * 0.1;   // units of 0.1 kg
     person.chest_girth_m = number(chest, "chestcircumference") * 1e-3;
     person.waist_girth_m = number(waist, "waistcircumference") * 1e-3;
     person.hip_girth_m = number(hip, "buttockcircumference") * 1e-3;
@@ -87,8 +87,9 @@ Anthropometry drawFromSummary(const Summary& s, bool male, Random& random) {
   person.male = male;
   const double z1 = random.normal(), z2 = random.normal();
   person.stature_m = s.stature_mean + s.stature_sd * z1;
-  person.weight_kg = s.weight_mean + s.weight_sd * (s.stature_weight_r * z1 +
-                                                    std::sqrt(1 - s.stature_weight_r * s.stature_weight_r) * z2);
+  person.weight_kg =
+      s.weight_mean + s.weight_sd * (s.stature_weight_r * z1 +
+                                     std::sqrt(1 - s.stature_weight_r * s.stature_weight_r) * z2);
   person.chest_girth_m = s.chest_mean + s.chest_sd * random.normal();
   person.waist_girth_m = s.waist_mean + s.waist_sd * random.normal();
   person.hip_girth_m = s.hip_mean + s.hip_sd * random.normal();
@@ -198,7 +199,8 @@ PopulationStats collect(size_t n, Get get) {
 
 void PopulationOptions::Check() const {
   if (subjects <= 0) throw Error("population: subjects must be positive");
-  if (!(male_fraction >= 0 && male_fraction <= 1)) throw Error("population: male_fraction outside [0, 1]");
+  if (!(male_fraction >= 0 && male_fraction <= 1))
+    throw Error("population: male_fraction outside [0, 1]");
   if (muscle_sd < 0 || proportions_sd < 0) throw Error("population: negative spread");
   if (solver_iterations < 0) throw Error("population: negative solver_iterations");
 }
@@ -237,8 +239,8 @@ std::vector<Subject> samplePopulation(const MakehumanData& data, const Populatio
     macro.asian = b / (a + b + c);
     macro.caucasian = c / (a + b + c);
     if (!male) macro.breast_size = std::clamp(random.normal(0.5, 0.15), 0.0, 1.0);
-    subject.measured = solveHeightWeight(data, subject.target, options.solver_iterations,
-                                         subject.shape);
+    subject.measured =
+        solveHeightWeight(data, subject.target, options.solver_iterations, subject.shape);
     subjects.push_back(std::move(subject));
     if (progress) progress(id + 1, options.subjects);
   }
@@ -255,8 +257,13 @@ PopulationStats statsOf(const std::vector<Anthropometry>& people, bool male) {
 PopulationStats statsOfMeasured(const std::vector<Subject>& subjects, bool male) {
   return collect(subjects.size(), [&](size_t i, Anthropometry& a) {
     const BodyMeasurements& m = subjects[i].measured;
-    a = {subjects[i].target.male, subjects[i].target.age_years, m.height_m, m.weight_kg,
-         m.chest_girth_m, m.waist_girth_m, m.hip_girth_m};
+    a = {subjects[i].target.male,
+         subjects[i].target.age_years,
+         m.height_m,
+         m.weight_kg,
+         m.chest_girth_m,
+         m.waist_girth_m,
+         m.hip_girth_m};
     return a.male == male;
   });
 }
@@ -264,8 +271,10 @@ PopulationStats statsOfMeasured(const std::vector<Subject>& subjects, bool male)
 PopulationStats ansurSummary(bool male) {
   const Summary& s = male ? kAnsurMale : kAnsurFemale;
   const int n = male ? 4082 : 1986;
-  return {{s.stature_mean, s.stature_sd, n}, {s.weight_mean, s.weight_sd, n},
-          {s.chest_mean, s.chest_sd, n},     {s.waist_mean, s.waist_sd, n},
+  return {{s.stature_mean, s.stature_sd, n},
+          {s.weight_mean, s.weight_sd, n},
+          {s.chest_mean, s.chest_sd, n},
+          {s.waist_mean, s.waist_sd, n},
           {s.hip_mean, s.hip_sd, n}};
 }
 

@@ -39,15 +39,15 @@ struct PopulationOptions {
   std::filesystem::path ansur_dir;  // empty: the compiled-in summary statistics
   double muscle_sd = 0.12;          // spread of MakeHuman's muscle variable around 0.5
   double proportions_sd = 0.15;
-  int solver_iterations = 6;        // Newton steps on (height, weight)
+  int solver_iterations = 6;  // Newton steps on (height, weight)
   void Check() const;
 };
 
 struct Subject {
   int id = 0;
   ShapeParameters shape;
-  Anthropometry target;          // what the subject was drawn to match
-  BodyMeasurements measured;     // what the solved body measures
+  Anthropometry target;       // what the subject was drawn to match
+  BodyMeasurements measured;  // what the solved body measures
 };
 
 // Deterministic from the seed. `progress(done, total)` is called after each subject.

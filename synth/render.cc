@@ -536,8 +536,7 @@ void Renderer::rasteriseTriangle(const ScreenVertex* corners, const Eigen::Vecto
   walk.inv_z_dy = triangle.inv_z[1];
   walk.inv_z_start = walk.inv_z_dx * (walk.x_min - triangle.origin_x) + triangle.inv_z[2];
   walk.origin_y = triangle.origin_y;
-  stats_.fragments +=
-      scanTriangle(walk, width_, id, inv_z_buffer_.data(), triangle_buffer_.data());
+  stats_.fragments += scanTriangle(walk, width_, id, inv_z_buffer_.data(), triangle_buffer_.data());
 }
 
 void Renderer::shade(std::span<const RenderLayer> layers, const RenderOptions& options,

@@ -1,15 +1,14 @@
 #include "synth/sequence.h"
 
+#include <chrono>
+#include <cmath>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include <chrono>
-#include <cmath>
-
 #include "body/bvh.h"
 #include "body/clothes.h"
-#include "core/error.h"
 #include "body/measure.h"
+#include "core/error.h"
 #include "core/random.h"
 #include "synth/shape_json.h"
 
@@ -46,10 +45,12 @@ double minY(const Vertices& v, int rows) { return v.topRows(rows).col(1).minCoef
 }  // namespace
 
 void SequenceOptions::Check() const {
-  if (width <= 0 || height <= 0 || focal_px <= 0) throw Error("render: bad camera size or focal length");
+  if (width <= 0 || height <= 0 || focal_px <= 0)
+    throw Error("render: bad camera size or focal length");
   if (fps <= 0) throw Error("render: fps must be positive");
   if (bvh.empty() && pose_chain.empty()) throw Error("render: no motion (give --bvh or --poses)");
-  if (frames_per_pose <= 0 || bvh_frame_step <= 0) throw Error("render: frame steps must be positive");
+  if (frames_per_pose <= 0 || bvh_frame_step <= 0)
+    throw Error("render: frame steps must be positive");
   if (camera_distance_m <= 0.3) throw Error("render: camera closer than 0.3 m");
   render.Check();
 }
@@ -83,7 +84,8 @@ cv::Mat proceduralBackground(int width, int height, uint64_t seed) {
   Random random(seed);
   cv::Mat image(height, width, CV_8UC3);
   const int horizon = static_cast<int>(height * random.uniform(0.55, 0.7));
-  const cv::Vec3d wall(random.uniform(150, 210), random.uniform(150, 210), random.uniform(150, 210));
+  const cv::Vec3d wall(random.uniform(150, 210), random.uniform(150, 210),
+                       random.uniform(150, 210));
   const cv::Vec3d floor(random.uniform(70, 130), random.uniform(80, 130), random.uniform(90, 140));
   for (int y = 0; y < height; ++y) {
     const bool is_floor = y >= horizon;
@@ -102,7 +104,8 @@ cv::Mat proceduralBackground(int width, int height, uint64_t seed) {
     const int h = static_cast<int>(height * random.uniform(0.05, 0.3));
     const int x = random.index(std::max(1, width - w));
     const int y = static_cast<int>(random.uniform(0.05, 0.95) * std::max(1, horizon - h / 2));
-    const cv::Scalar colour(random.uniform(30, 230), random.uniform(30, 230), random.uniform(30, 230));
+    const cv::Scalar colour(random.uniform(30, 230), random.uniform(30, 230),
+                            random.uniform(30, 230));
     cv::rectangle(image, cv::Rect(x, y, w, h), colour, i % 2 ? cv::FILLED : 3);
   }
   for (int x = 0; x < width; x += std::max(8, width / 12)) {  // floor boards
@@ -174,7 +177,8 @@ cv::Mat loadBackground(const SequenceOptions& options) {
     return proceduralBackground(options.width, options.height, options.seed);
   }
   cv::Mat background = cv::imread(options.background.string(), cv::IMREAD_COLOR);
-  if (background.empty()) throw Error("cannot read background image " + options.background.string());
+  if (background.empty())
+    throw Error("cannot read background image " + options.background.string());
   return background;
 }
 
@@ -273,20 +277,23 @@ FrameTruth frameTruth(const MakehumanData& data, const SequenceOptions& options,
 }  // namespace
 
 SequenceReport renderSequence(const MakehumanData& data, const SequenceOptions& options,
-                              const fs::path& sidecar, const std::function<void(int, int)>& progress) {
+                              const fs::path& sidecar,
+                              const std::function<void(int, int)>& progress) {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   const int body_count = data.mesh.body_vertex_count;
   const ShapedBody body = shapeBody(data, options.shape);
-  const BodyMeasurements measured = measureBody(body.rest_vertices.topRows(body_count),
-                                                data.mesh.body_triangles, data.skeleton, body.joint_rest);
+  const BodyMeasurements measured =
+      measureBody(body.rest_vertices.topRows(body_count), data.mesh.body_triangles, data.skeleton,
+                  body.joint_rest);
   // Stand the rest pose on the floor (y = 0).
   const Eigen::Vector3d on_floor(0, -minY(body.rest_vertices, body_count), 0);
   const std::vector<BodyPose> poses =
       options.bvh.empty() ? chainPoses(data, options) : bvhPoses(data, options, body.joint_rest);
 
   // Appearance.
-  const cv::Mat skin = options.skin.empty() ? cv::Mat() : loadTexture(data.skinTexture(options.skin));
+  const cv::Mat skin =
+      options.skin.empty() ? cv::Mat() : loadTexture(data.skinTexture(options.skin));
   std::vector<Garment> garments = loadGarments(data, options, body.rest_vertices);
   const cv::Mat background = loadBackground(options);
 
@@ -322,7 +329,8 @@ SequenceReport renderSequence(const MakehumanData& data, const SequenceOptions& 
     render.noise_seed = options.render.noise_seed ^ (options.seed * 1000003ull + f);
     const auto t0 = std::chrono::steady_clock::now();
     renderer.render(camera, layers, background, render, output);
-    render_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    render_ms +=
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 
     const Vertices joints = poseJoints(transforms, body.joint_rest);
     writer.append(output.image, output.mask,

@@ -11,15 +11,15 @@
 #include <string>
 #include <vector>
 
-#include "capture/recording_writer.h"
 #include "body/body.h"
+#include "capture/recording_writer.h"
 #include "synth/render.h"
 
 namespace embody {
 
 struct SequenceOptions {
   ShapeParameters shape;
-  std::vector<std::string> clothes;          // MakeHuman proxy names, drawn in this order
+  std::vector<std::string> clothes;           // MakeHuman proxy names, drawn in this order
   std::string skin = "young_caucasian_male";  // skin texture ("" = flat colour)
 
   // Motion: a BVH clip if `bvh` is set, else the pose chain (MakeHuman pose names or
@@ -48,7 +48,7 @@ struct SequenceOptions {
   std::filesystem::path background;  // image file; empty = a procedural room
   RenderOptions render;              // light, sensor noise (noise_seed is per frame)
   uint64_t seed = 1;
-  RecordingWriterOptions writer;     // video or PNG pairs; masks are always written
+  RecordingWriterOptions writer;  // video or PNG pairs; masks are always written
   void Check() const;
 };
 

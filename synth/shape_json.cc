@@ -9,13 +9,17 @@ struct MacroField {
   const char* name;
   double MacroParameters::*member;
 };
-constexpr MacroField kMacroFields[] = {
-    {"gender", &MacroParameters::gender},       {"age", &MacroParameters::age},
-    {"muscle", &MacroParameters::muscle},       {"weight", &MacroParameters::weight},
-    {"height", &MacroParameters::height},       {"proportions", &MacroParameters::proportions},
-    {"african", &MacroParameters::african},     {"asian", &MacroParameters::asian},
-    {"caucasian", &MacroParameters::caucasian}, {"breast_size", &MacroParameters::breast_size},
-    {"breast_firmness", &MacroParameters::breast_firmness}};
+constexpr MacroField kMacroFields[] = {{"gender", &MacroParameters::gender},
+                                       {"age", &MacroParameters::age},
+                                       {"muscle", &MacroParameters::muscle},
+                                       {"weight", &MacroParameters::weight},
+                                       {"height", &MacroParameters::height},
+                                       {"proportions", &MacroParameters::proportions},
+                                       {"african", &MacroParameters::african},
+                                       {"asian", &MacroParameters::asian},
+                                       {"caucasian", &MacroParameters::caucasian},
+                                       {"breast_size", &MacroParameters::breast_size},
+                                       {"breast_firmness", &MacroParameters::breast_firmness}};
 
 }  // namespace
 

@@ -14,13 +14,13 @@
 namespace embody {
 
 struct TruthCheckReport {
-  int64_t joints = 0;  // joints compared, over all frames
+  int64_t joints = 0;             // joints compared, over all frames
   double joint_error_px_sum = 0;  // |project(joints_3d) - joints_2d|, pixels
   double joint_error_px_max = 0;
-  int64_t body_frames = 0;  // frames whose body was re-rendered
+  int64_t body_frames = 0;         // frames whose body was re-rendered
   double inside_fraction_sum = 0;  // of the re-rendered body's pixels inside the mask
 
-  double jointErrorPxMean() const;     // 0 without joints
+  double jointErrorPxMean() const;    // 0 without joints
   double insideFractionMean() const;  // 0 without re-rendered frames
 };
 

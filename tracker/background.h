@@ -2,18 +2,17 @@
 // Interface + factory, like OpenCV's BackgroundSubtractor; state lives in the .cc.
 #pragma once
 
-#include <opencv2/core/mat.hpp>
-
 #include <memory>
+#include <opencv2/core/mat.hpp>
 
 namespace embody {
 
 struct BackgroundOptions {
-  int history_frames = 120;      // frames the background model remembers
+  int history_frames = 120;        // frames the background model remembers
   double variance_threshold = 24;  // squared Mahalanobis distance to call a pixel foreground
-  bool suppress_shadows = true;  // shadows (darker, same chroma) count as background
-  int open_px = 3;               // morphological opening, removes speckle
-  int close_px = 7;              // closing, fills small holes in the person
+  bool suppress_shadows = true;    // shadows (darker, same chroma) count as background
+  int open_px = 3;                 // morphological opening, removes speckle
+  int close_px = 7;                // closing, fills small holes in the person
   void Check() const;
 };
 

@@ -53,8 +53,8 @@ PipelineReport runPipeline(FrameSource& source, const PipelineOptions& options,
 
     start = Clock::now();
     const cv::Mat* mask = maskOf(source);
-    const bool recorded = mask && !mask->empty() &&
-                          options.masks == PipelineOptions::Masks::kRecordedFirst;
+    const bool recorded =
+        mask && !mask->empty() && options.masks == PipelineOptions::Masks::kRecordedFirst;
     if (!recorded) {
       segmenter->apply(frame.image, segmented);
       mask = &segmented;

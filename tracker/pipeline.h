@@ -46,10 +46,10 @@ struct PipelineFrame {
 using PipelineObserver = std::function<bool(const PipelineFrame&)>;
 
 struct PipelineReport {
-  int64_t frames = 0;  // frames that went through the pipeline (and the observer)
+  int64_t frames = 0;            // frames that went through the pipeline (and the observer)
   int64_t segmented_frames = 0;  // of those seen, masks from the background model
   std::map<std::string, int> silhouette_status;  // toString(SilhouetteStatus) -> frames
-  int64_t contour_points = 0;  // silhouette points summed over the kOk frames
+  int64_t contour_points = 0;                    // silhouette points summed over the kOk frames
   // Wall time summed over the frames, milliseconds.
   double read_ms = 0, segment_ms = 0, silhouette_ms = 0, observer_ms = 0;
 

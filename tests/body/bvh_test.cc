@@ -15,8 +15,8 @@
 #include <vector>
 
 #include "body/body.h"
-#include "core/error.h"
 #include "body/paths.h"
+#include "core/error.h"
 #include "tests/support/test_data.h"
 
 namespace embody {
@@ -141,8 +141,10 @@ TEST(BvhReader, ReadsFromFile) {
   // Windows line endings and tabs read the same.
   std::string crlf;
   for (char c : std::string(kChain)) {
-    if (c == '\n') crlf += "\r\n";
-    else crlf += c == ' ' ? '\t' : c;
+    if (c == '\n')
+      crlf += "\r\n";
+    else
+      crlf += c == ' ' ? '\t' : c;
   }
   const BvhClip same = parseBvh(crlf, "crlf.bvh");
   EXPECT_EQ(same.joints.size(), 3u);
@@ -206,7 +208,8 @@ TEST(BvhReader, CmuClipsParse) {
     EXPECT_NEAR(clip.fps(), facts.fps, 0.01);
     EXPECT_EQ(clip.channelCount(), 6 + 3 * facts.joints);
     EXPECT_EQ(clip.joints[0].parent, -1);
-    for (size_t j = 1; j < clip.joints.size(); ++j) EXPECT_LT(clip.joints[j].parent, static_cast<int>(j));
+    for (size_t j = 1; j < clip.joints.size(); ++j)
+      EXPECT_LT(clip.joints[j].parent, static_cast<int>(j));
   }
   const BvhClip clip = readBvh(sharedDataDir() / "mocap/cmu_02_02.bvh");
   EXPECT_EQ(clip.joints[0].name, "hip");
@@ -352,7 +355,8 @@ TEST_F(BvhRetargetTest, CmuClipsBoneDirectionsFollowTheBvh) {
           ASSERT_GE(to, 0) << s.to;
           bvh_dir = bvh.position[to] - bvh.position[from];
         }
-        const Eigen::Vector3d mh_dir = (joints.row(node(s.mh_to)) - joints.row(node(s.mh_from))).transpose();
+        const Eigen::Vector3d mh_dir =
+            (joints.row(node(s.mh_to)) - joints.row(node(s.mh_from))).transpose();
         const double angle = degreesBetween(bvh_dir, mh_dir);
         // Exact by construction (measured ~1e-12 degrees); a few degrees would still do.
         EXPECT_LT(angle, 1.0) << "frame " << f << " " << s.from << " vs " << s.mh_from;
@@ -362,15 +366,18 @@ TEST_F(BvhRetargetTest, CmuClipsBoneDirectionsFollowTheBvh) {
       }
       // The pelvis turns with the BVH's (its left-right axis is the thigh joints').
       const Eigen::Vector3d mh_lateral = (joints.row(hip_l) - joints.row(hip_r)).transpose();
-      lateral_worst = std::max(
-          lateral_worst, degreesBetween(mh_lateral, bvh.position[bvh_hip_l] - bvh.position[bvh_hip_r]));
+      lateral_worst =
+          std::max(lateral_worst,
+                   degreesBetween(mh_lateral, bvh.position[bvh_hip_l] - bvh.position[bvh_hip_r]));
       // Upright: the head is well above the hips.
       const double hips_y = (joints(hip_l, 1) + joints(hip_r, 1)) / 2;
       min_head_height = std::min(min_head_height, joints(head, 1) - hips_y);
       // Knees bend backwards (a mirrored axis conversion would bend them forwards).
       for (const char* side : {".L", ".R"}) {
-        const Eigen::Vector3d hip = joints.row(headNode(std::string("upperleg01") + side)).transpose();
-        const Eigen::Vector3d knee = joints.row(headNode(std::string("lowerleg01") + side)).transpose();
+        const Eigen::Vector3d hip =
+            joints.row(headNode(std::string("upperleg01") + side)).transpose();
+        const Eigen::Vector3d knee =
+            joints.row(headNode(std::string("lowerleg01") + side)).transpose();
         const Eigen::Vector3d ankle = joints.row(headNode(std::string("foot") + side)).transpose();
         const double bend = degreesBetween(knee - hip, ankle - knee);
         if (bend > 20 && (knee - hip).cross(ankle - knee).dot(mh_lateral) < 0) ++knees_forward;
@@ -403,8 +410,8 @@ TEST_F(BvhRetargetTest, CmuClipsBoneDirectionsFollowTheBvh) {
     std::cout << facts.file << " (" << retarget.scheme() << ", " << retarget.metresPerUnit() * 100
               << " cm/unit): " << segments.size() << " segments x " << clip.frameCount()
               << " frames, direction error mean " << sum / count << " max " << worst
-              << " deg; pelvis axis max " << lateral_worst << " deg; head above hips >= "
-              << min_head_height << " m\n";
+              << " deg; pelvis axis max " << lateral_worst
+              << " deg; head above hips >= " << min_head_height << " m\n";
     if (walking) {
       // A walk goes forwards: the MakeHuman body, which faces +z at rest, travels along the
       // way its pelvis faces.
@@ -412,8 +419,8 @@ TEST_F(BvhRetargetTest, CmuClipsBoneDirectionsFollowTheBvh) {
       const Vertices joints = posedJoints(last);
       const Eigen::Vector3d travel =
           (joints.row(hip_l) + joints.row(hip_r)).transpose() / 2 - mh_hips0;
-      const Eigen::Vector3d facing = last.bone_rotations[skeleton().findBone("root")] *
-                                     Eigen::Vector3d::UnitZ();
+      const Eigen::Vector3d facing =
+          last.bone_rotations[skeleton().findBone("root")] * Eigen::Vector3d::UnitZ();
       EXPECT_GT(travel.norm(), 1.0);
       EXPECT_GT(Eigen::Vector3d(travel.x(), 0, travel.z()).normalized().dot(facing), 0.8);
     }
@@ -443,8 +450,10 @@ TEST_F(BvhRetargetTest, ShapedBodiesFollowToo) {
           poseJoints(skinningTransforms(skeleton(), body.joint_rest, pose), body.joint_rest);
       const auto check = [&](const char* from, const char* to, const char* mh_from,
                              const char* mh_to) {
-        const Eigen::Vector3d b = bvh.position[clip.findJoint(to)] - bvh.position[clip.findJoint(from)];
-        const Eigen::Vector3d m = (joints.row(headNode(mh_to)) - joints.row(headNode(mh_from))).transpose();
+        const Eigen::Vector3d b =
+            bvh.position[clip.findJoint(to)] - bvh.position[clip.findJoint(from)];
+        const Eigen::Vector3d m =
+            (joints.row(headNode(mh_to)) - joints.row(headNode(mh_from))).transpose();
         EXPECT_LT(degreesBetween(b, m), 1.0) << "frame " << f << " " << from;
       };
       check("RightUpLeg", "RightLeg", "upperleg01.R", "lowerleg01.R");
@@ -469,10 +478,10 @@ TEST_F(BvhRetargetTest, MappingsCoverTheLimbs) {
     EXPECT_EQ(retarget.scheme(), scheme);
     std::set<std::string> bones;
     for (const BvhBoneMapping& m : retarget.mappings()) bones.insert(skeleton().bones[m.bone].name);
-    for (const char* bone : {"root", "upperleg01.L", "lowerleg01.L", "foot.L", "upperleg01.R",
-                             "lowerleg01.R", "foot.R", "clavicle.L", "upperarm01.L",
-                             "lowerarm01.L", "wrist.L", "clavicle.R", "upperarm01.R",
-                             "lowerarm01.R", "wrist.R", "neck01", "head"}) {
+    for (const char* bone :
+         {"root", "upperleg01.L", "lowerleg01.L", "foot.L", "upperleg01.R", "lowerleg01.R",
+          "foot.R", "clavicle.L", "upperarm01.L", "lowerarm01.L", "wrist.L", "clavicle.R",
+          "upperarm01.R", "lowerarm01.R", "wrist.R", "neck01", "head"}) {
       EXPECT_TRUE(bones.count(bone)) << bone;
     }
     // Twist bones and the rest of the skeleton keep identity local rotations.
@@ -480,7 +489,9 @@ TEST_F(BvhRetargetTest, MappingsCoverTheLimbs) {
     for (const char* bone : {"upperarm02.L", "lowerarm02.R", "upperleg02.L", "lowerleg02.R",
                              "pelvis.L", "finger2-1.L", "toe1-1.R", "jaw"}) {
       EXPECT_LT(degreesBetween(pose.bone_rotations[skeleton().findBone(bone)],
-                               Eigen::Quaterniond::Identity()), 1e-12) << bone;
+                               Eigen::Quaterniond::Identity()),
+                1e-12)
+          << bone;
     }
     // The scale is a human one: the MakeHuman legs are 0.8 m.
     EXPECT_GT(retarget.metresPerUnit() * 100, 0.5);
@@ -618,7 +629,8 @@ TEST_F(BvhRetargetTest, SyntheticSkeleton) {
   EXPECT_LT(degreesBetween(direction(rest, "lowerleg01.R", "foot.R"), -y), 1e-6);
   // Unmapped arm (right) and the body rest as MakeHuman's A-pose relative to their parents.
   EXPECT_LT(degreesBetween(retarget.pose(0).bone_rotations[skeleton().findBone("upperarm01.R")],
-                           Eigen::Quaterniond::Identity()), 1e-12);
+                           Eigen::Quaterniond::Identity()),
+            1e-12);
 
   // Frame 1: LeftForeArm "Zrotation Yrotation Xrotation" = 0 90 0, a quarter turn about y:
   // the forearm, along +x at rest, points along -z; the upper arm stays along +x.
@@ -628,16 +640,22 @@ TEST_F(BvhRetargetTest, SyntheticSkeleton) {
   EXPECT_LT(degreesBetween(direction(joints, "upperarm01.L", "lowerarm01.L"), x), 1e-6);
   // Its local rotation is the elbow's quarter turn, seen through the rest alignments.
   const Eigen::Quaterniond elbow = moved.bone_rotations[skeleton().findBone("lowerarm01.L")];
-  const Eigen::Quaterniond elbow0 = retarget.pose(0).bone_rotations[skeleton().findBone("lowerarm01.L")];
+  const Eigen::Quaterniond elbow0 =
+      retarget.pose(0).bone_rotations[skeleton().findBone("lowerarm01.L")];
   EXPECT_NEAR(degreesBetween(elbow, elbow0), 90.0, 1e-6);
   // The root moved 10 units along x and 20 along z, scaled by the legs' length ratio.
   const double s = retarget.metresPerUnit();
   const double mh_legs =
-      (body_->joint_rest.row(headNode("lowerleg01.L")) - body_->joint_rest.row(headNode("upperleg01.L"))).norm() +
-      (body_->joint_rest.row(headNode("foot.L")) - body_->joint_rest.row(headNode("lowerleg01.L"))).norm();
-  EXPECT_NEAR(s, mh_legs / 14.0, 0.02 * s);  // both legs average; left and right MakeHuman legs differ slightly
+      (body_->joint_rest.row(headNode("lowerleg01.L")) -
+       body_->joint_rest.row(headNode("upperleg01.L")))
+          .norm() +
+      (body_->joint_rest.row(headNode("foot.L")) - body_->joint_rest.row(headNode("lowerleg01.L")))
+          .norm();
+  EXPECT_NEAR(s, mh_legs / 14.0,
+              0.02 * s);  // both legs average; left and right MakeHuman legs differ slightly
   const Eigen::Vector3d hips_rest =
-      (joints.row(headNode("upperleg01.L")) + joints.row(headNode("upperleg01.R"))).transpose() / 2 -
+      (joints.row(headNode("upperleg01.L")) + joints.row(headNode("upperleg01.R"))).transpose() /
+          2 -
       (rest.row(headNode("upperleg01.L")) + rest.row(headNode("upperleg01.R"))).transpose() / 2;
   EXPECT_LT((hips_rest - s * Eigen::Vector3d(10, 0, 20)).norm(), 1e-9);
   // Vertically, the lowest point the clip reaches (the foot End Sites) is the rest floor.

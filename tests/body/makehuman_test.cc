@@ -5,8 +5,8 @@
 
 #include "body/body.h"
 #include "body/clothes.h"
-#include "core/error.h"
 #include "body/paths.h"
+#include "core/error.h"
 #include "tests/support/test_data.h"
 
 namespace embody {
@@ -58,11 +58,13 @@ TEST(MakehumanLoader, TargetRowsFollowSortedPaths) {
     if (dx == 0 && dy == 0 && dz == 0) continue;
     ++moved;
     EXPECT_GT(data().mesh.vertices(v, 0), 0.0) << "vertex " << v << " is not on the left";
-    EXPECT_LT(data().mesh.vertices(v, 1), -0.45) << "vertex " << v << " is not in the foot or ankle";
+    EXPECT_LT(data().mesh.vertices(v, 1), -0.45)
+        << "vertex " << v << " is not in the foot or ankle";
   }
   EXPECT_GT(moved, 100);
   // Universal average-muscle average-weight targets are zero.
-  const int zero = data().targets.find("macrodetails/universal-male-young-averagemuscle-averageweight");
+  const int zero =
+      data().targets.find("macrodetails/universal-male-young-averagemuscle-averageweight");
   ASSERT_GE(zero, 0);
   for (int i = 0; i < 19158 * 3; i += 97) EXPECT_EQ(data().targets.data[zero * 19158 * 3 + i], 0);
 }
@@ -71,11 +73,13 @@ TEST(MakehumanShape, NoTargetGivesTheBaseMeshExactly) {
   EMBODY_REQUIRE_MAKEHUMAN();
   const Vertices unshaped = applyTargets(data(), {});
   ASSERT_EQ(unshaped.rows(), 19158);
-  for (int i = 0; i < unshaped.size(); ++i) ASSERT_EQ(unshaped.data()[i], data().mesh.vertices.data()[i]);
+  for (int i = 0; i < unshaped.size(); ++i)
+    ASSERT_EQ(unshaped.data()[i], data().mesh.vertices.data()[i]);
   // A target at weight zero changes nothing either; at weight one it moves the body.
   const int row = data().targets.find("macrodetails/caucasian-male-young");
   EXPECT_EQ((applyTargets(data(), {{row, 0.0}}) - data().mesh.vertices).cwiseAbs().maxCoeff(), 0.0);
-  EXPECT_GT((applyTargets(data(), {{row, 1.0}}) - data().mesh.vertices).cwiseAbs().maxCoeff(), 0.01);
+  EXPECT_GT((applyTargets(data(), {{row, 1.0}}) - data().mesh.vertices).cwiseAbs().maxCoeff(),
+            0.01);
   // Units: the base mesh spans 1.666 m (DATA.md: y = -8.17 .. 8.49 dm).
   EXPECT_NEAR(bodyHeight(data().mesh.vertices, 13380), 1.666, 0.002);
 }
@@ -114,7 +118,8 @@ TEST(MakehumanShape, MacroTargetsFollowMakehumansRule) {
   // Taller with the height modifier, and a regional modifier changes only its region.
   ShapeParameters tall;
   tall.macro.height = 1.0;
-  EXPECT_GT(bodyHeight(shapeVertices(data(), tall), 13380), bodyHeight(shapeVertices(data(), {}), 13380) + 0.05);
+  EXPECT_GT(bodyHeight(shapeVertices(data(), tall), 13380),
+            bodyHeight(shapeVertices(data(), {}), 13380) + 0.05);
 }
 
 TEST(MakehumanShape, BadParametersAreClearErrors) {
@@ -160,17 +165,20 @@ TEST(MakehumanPose, PosesMoveLimbsAsNamed) {
   const ShapedBody body = shapeBody(data(), {});
   // T-pose: arms horizontal, so the body is about as wide as it is tall.
   const Vertices tpose = poseBody(data(), body, data().pose("tpose"));
-  const double width = tpose.topRows(13380).col(0).maxCoeff() - tpose.topRows(13380).col(0).minCoeff();
+  const double width =
+      tpose.topRows(13380).col(0).maxCoeff() - tpose.topRows(13380).col(0).minCoeff();
   EXPECT_GT(width, 1.5);
   // Sitting: the body gets much shorter and the knees come forward.
   const Vertices sit = poseBody(data(), body, data().pose("sit01"));
   EXPECT_LT(bodyHeight(sit, 13380), 0.9 * bodyHeight(body.rest_vertices, 13380));
   EXPECT_GT(sit.topRows(13380).col(2).maxCoeff(), 0.5);
   // Bone lengths are preserved by a rigid skeleton.
-  const auto transforms = skinningTransforms(data().skeleton, body.joint_rest, data().pose("run01"));
+  const auto transforms =
+      skinningTransforms(data().skeleton, body.joint_rest, data().pose("run01"));
   const Vertices joints = poseJoints(transforms, body.joint_rest);
   for (const auto& bone : data().skeleton.bones) {
-    const double rest = (body.joint_rest.row(bone.tail_node) - body.joint_rest.row(bone.head_node)).norm();
+    const double rest =
+        (body.joint_rest.row(bone.tail_node) - body.joint_rest.row(bone.head_node)).norm();
     const double posed = (joints.row(bone.tail_node) - joints.row(bone.head_node)).norm();
     EXPECT_NEAR(rest, posed, 1e-9) << bone.name;
   }
@@ -188,10 +196,12 @@ TEST(MakehumanPose, UnknownPoseIsAClearError) {
 }
 
 // Median and 95th percentile distance of garment vertices to the nearest body vertex.
-std::pair<double, double> garmentDistance(const Vertices& garment, const Vertices& body, int body_count) {
+std::pair<double, double> garmentDistance(const Vertices& garment, const Vertices& body,
+                                          int body_count) {
   std::vector<double> d;
   for (int i = 0; i < garment.rows(); i += 7) {
-    d.push_back(std::sqrt((body.topRows(body_count).rowwise() - garment.row(i)).rowwise().squaredNorm().minCoeff()));
+    d.push_back(std::sqrt(
+        (body.topRows(body_count).rowwise() - garment.row(i)).rowwise().squaredNorm().minCoeff()));
   }
   std::sort(d.begin(), d.end());
   return {d[d.size() / 2], d[d.size() * 95 / 100]};
@@ -215,7 +225,8 @@ TEST(MakehumanClothes, GarmentsStayOnTheBodyTheyWereFittedTo) {
     EXPECT_LT(median, 0.03);
     EXPECT_LT(p95, 0.06);
     // Posed, the garment follows.
-    const auto transforms = skinningTransforms(data().skeleton, body.joint_rest, data().pose("run01"));
+    const auto transforms =
+        skinningTransforms(data().skeleton, body.joint_rest, data().pose("run01"));
     Vertices posed_garment, posed_body;
     poseGarment(garment, transforms, posed_garment);
     skinPoints(body.rest_vertices, data().mesh.skin, transforms, posed_body);
@@ -253,8 +264,9 @@ TEST(MakehumanLoader, TruncatedTargetsIsAClearError) {
                           "src/json/rigs", "src/json/poses", "src/json/modifiers"}) {
     fs::create_directories(copy / dir);
   }
-  for (const char* file : {"public/data/models/human_full_size.json", "src/json/targets/target-list.json",
-                           "src/json/rigs/default.json", "src/json/poses/poses.json"}) {
+  for (const char* file :
+       {"public/data/models/human_full_size.json", "src/json/targets/target-list.json",
+        "src/json/rigs/default.json", "src/json/poses/poses.json"}) {
     fs::create_symlink(root / file, copy / file);
   }
   {

@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "body/body.h"
-#include "core/error.h"
 #include "body/paths.h"
+#include "core/error.h"
 #include "tests/support/test_data.h"
 
 namespace embody {
@@ -68,9 +68,11 @@ Mesh icosphere(double r, int levels) {
   }
   Mesh m;
   m.vertices.resize(static_cast<Eigen::Index>(v.size()), 3);
-  for (size_t i = 0; i < v.size(); ++i) m.vertices.row(static_cast<Eigen::Index>(i)) = r * v[i].transpose();
+  for (size_t i = 0; i < v.size(); ++i)
+    m.vertices.row(static_cast<Eigen::Index>(i)) = r * v[i].transpose();
   m.triangles.resize(static_cast<Eigen::Index>(f.size()), 3);
-  for (size_t i = 0; i < f.size(); ++i) m.triangles.row(static_cast<Eigen::Index>(i)) = f[i].transpose();
+  for (size_t i = 0; i < f.size(); ++i)
+    m.triangles.row(static_cast<Eigen::Index>(i)) = f[i].transpose();
   return m;
 }
 
@@ -82,8 +84,7 @@ Mesh cylinder(double r, double y0, double y1, int sides, int rings) {
   for (int k = 0; k <= rings; ++k) {
     for (int i = 0; i < sides; ++i) {
       const double a = 2 * M_PI * i / sides;
-      m.vertices.row(k * sides + i) << r * std::cos(a), y0 + (y1 - y0) * k / rings,
-          r * std::sin(a);
+      m.vertices.row(k * sides + i) << r * std::cos(a), y0 + (y1 - y0) * k / rings, r * std::sin(a);
     }
   }
   const int bottom = sides * (rings + 1), top = bottom + 1;
@@ -103,7 +104,8 @@ Mesh cylinder(double r, double y0, double y1, int sides, int rings) {
     f.push_back({top, id(rings, i + 1), id(rings, i)});
   }
   m.triangles.resize(static_cast<Eigen::Index>(f.size()), 3);
-  for (size_t i = 0; i < f.size(); ++i) m.triangles.row(static_cast<Eigen::Index>(i)) = f[i].transpose();
+  for (size_t i = 0; i < f.size(); ++i)
+    m.triangles.row(static_cast<Eigen::Index>(i)) = f[i].transpose();
   return m;
 }
 
@@ -155,7 +157,7 @@ TEST(MeasureGeometryTest, CylinderSectionPerimeterIsTheCircumference) {
   EXPECT_NEAR(closedMeshVolume(c.vertices, c.triangles), M_PI * r * r * 1.2,
               2e-3 * M_PI * r * r * 1.2);
   // Between rings, and exactly at a ring's height (vertices on the plane).
-  const double ring_y = -0.5 + (0.7 - -0.5) * 2 / 6;  // as cylinder() computes ring 2
+  const double ring_y = -0.5 + (0.7 - -0.5) * 2 / 6;          // as cylinder() computes ring 2
   const double polygon = 2 * 256 * r * std::sin(M_PI / 256);  // the hull: a regular 256-gon
   for (const double y : {0.123, 0.3, ring_y}) {
     const auto loops = horizontalSection(c.vertices, c.triangles, y);
@@ -194,8 +196,8 @@ TEST(MeasureGeometryTest, SectionsOfSeparateBodiesAreSeparateLoops) {
 
 TEST(MeasureGeometryTest, ConvexHullPerimeterBridgesConcavities) {
   // A square with a notch, interior points, duplicates and collinear points.
-  const std::vector<Eigen::Vector2d> points = {
-      {0, 0}, {0.5, 0}, {1, 0}, {1, 1}, {0.5, 0.2}, {0, 1}, {0.3, 0.4}, {1, 1}, {0, 0.5}};
+  const std::vector<Eigen::Vector2d> points = {{0, 0}, {0.5, 0},   {1, 0}, {1, 1},  {0.5, 0.2},
+                                               {0, 1}, {0.3, 0.4}, {1, 1}, {0, 0.5}};
   EXPECT_NEAR(convexHullPerimeter(points), 4.0, 1e-12);
   EXPECT_EQ(convexHullPerimeter({}), 0.0);
   EXPECT_EQ(convexHullPerimeter({{1, 2}}), 0.0);
@@ -264,12 +266,10 @@ TEST(MeasureGeometryTest, BadInputThrowsWithAClearMessage) {
             std::string::npos);
   Triangles bad = b.triangles;
   bad(5, 2) = 8;
-  for (const std::string& m :
-       {message([&] { closedMeshVolume(b.vertices, bad); }),
-        message([&] { capHoles(b.vertices, bad); }),
-        message([&] { horizontalSection(b.vertices, bad, 0.5); })}) {
-    EXPECT_NE(m.find("triangle 5 uses vertex 8, outside the 8 vertices"), std::string::npos)
-        << m;
+  for (const std::string& m : {message([&] { closedMeshVolume(b.vertices, bad); }),
+                               message([&] { capHoles(b.vertices, bad); }),
+                               message([&] { horizontalSection(b.vertices, bad, 0.5); })}) {
+    EXPECT_NE(m.find("triangle 5 uses vertex 8, outside the 8 vertices"), std::string::npos) << m;
   }
   bad(5, 2) = -1;
   EXPECT_THROW(closedMeshVolume(b.vertices, bad), Error);
@@ -375,7 +375,8 @@ std::vector<char> armTriangles(const MakehumanData& data) {
   std::vector<char> arm_node(data.skeleton.nodes.size(), 0);
   for (size_t n = 0; n < data.skeleton.nodes.size(); ++n) {
     const std::string& name = data.skeleton.nodes[n].name;
-    for (const char* prefix : {"shoulder01", "upperarm", "lowerarm", "wrist", "metacarpal", "finger"}) {
+    for (const char* prefix :
+         {"shoulder01", "upperarm", "lowerarm", "wrist", "metacarpal", "finger"}) {
       if (name.rfind(prefix, 0) == 0) arm_node[n] = 1;
     }
   }
@@ -383,12 +384,14 @@ std::vector<char> armTriangles(const MakehumanData& data) {
   std::vector<char> arm_vertex(skin.size(), 0);
   for (int v = 0; v < skin.size(); ++v) {
     double w = 0;
-    for (int k = skin.offset[v]; k < skin.offset[v + 1]; ++k) w += arm_node[skin.node[k]] ? skin.weight[k] : 0;
+    for (int k = skin.offset[v]; k < skin.offset[v + 1]; ++k)
+      w += arm_node[skin.node[k]] ? skin.weight[k] : 0;
     arm_vertex[v] = w > 0.5;
   }
   const Triangles& f = data.mesh.body_triangles;
   std::vector<char> arm(f.rows());
-  for (int t = 0; t < f.rows(); ++t) arm[t] = arm_vertex[f(t, 0)] && arm_vertex[f(t, 1)] && arm_vertex[f(t, 2)];
+  for (int t = 0; t < f.rows(); ++t)
+    arm[t] = arm_vertex[f(t, 0)] && arm_vertex[f(t, 1)] && arm_vertex[f(t, 2)];
   return arm;
 }
 
@@ -497,7 +500,8 @@ TEST_F(MeasureBodyTest, MeasurementsMatchAnIndependentComputationWithin1Percent)
     // Girths: tape around all non-arm triangles' crossings (the package's skin weights
     // tell the arms apart), by Cauchy's formula.
     const double chest = cauchyPerimeter(sectionPoints(b.vertices, f, nipples_y, arm));
-    const double waist = cauchyPerimeter(sectionPoints(b.vertices, f, b.vertices(kNavelVertex, 1), arm));
+    const double waist =
+        cauchyPerimeter(sectionPoints(b.vertices, f, b.vertices(kNavelVertex, 1), arm));
     const double hip = cauchyPerimeter(sectionPoints(b.vertices, f, hip_y, arm));
     EXPECT_LT(relativeError(m.chest_girth_m, chest), 0.01) << m.chest_girth_m << " vs " << chest;
     EXPECT_LT(relativeError(m.waist_girth_m, waist), 0.01) << m.waist_girth_m << " vs " << waist;
@@ -528,7 +532,8 @@ TEST_F(MeasureBodyTest, ChestPlaneMovesBelowTheArmpits) {
     const BodyMeasurements m = measure(moved);
     EXPECT_LT(m.chest_level_y_m, shoulder_y - 0.03);
     EXPECT_GT(m.chest_level_y_m, normal.chest_level_y_m);
-    const auto loops = horizontalSection(moved.vertices, data().mesh.body_triangles, m.chest_level_y_m);
+    const auto loops =
+        horizontalSection(moved.vertices, data().mesh.body_triangles, m.chest_level_y_m);
     EXPECT_GE(loops.size(), 3u) << "torso and two arms";
     EXPECT_NEAR(m.chest_girth_m, normal.chest_girth_m, 0.1 * normal.chest_girth_m);
   }
@@ -588,22 +593,26 @@ TEST_F(MeasureBodyTest, BadInputThrows) {
     }
     return "(no exception)";
   };
-  EXPECT_NE(message([&] { measureBody(Vertices(0, 3), f, data().skeleton, b.joints); }).find("empty"),
-            std::string::npos);
-  EXPECT_NE(message([&] { measureBody(b.vertices, Triangles(0, 3), data().skeleton, b.joints); })
-                .find("empty"),
+  EXPECT_NE(
+      message([&] { measureBody(Vertices(0, 3), f, data().skeleton, b.joints); }).find("empty"),
+      std::string::npos);
+  EXPECT_NE(message([&] {
+              measureBody(b.vertices, Triangles(0, 3), data().skeleton, b.joints);
+            }).find("empty"),
             std::string::npos);
   Triangles bad = f;
   bad(100, 1) = 13380;
-  EXPECT_NE(message([&] { measureBody(b.vertices, bad, data().skeleton, b.joints); })
-                .find("triangle 100 uses vertex 13380, outside the 13380 vertices"),
+  EXPECT_NE(message([&] {
+              measureBody(b.vertices, bad, data().skeleton, b.joints);
+            }).find("triangle 100 uses vertex 13380, outside the 13380 vertices"),
             std::string::npos);
   EXPECT_NE(message([&] {
               measureBody(b.vertices.topRows(100), f.topRows(10), data().skeleton, b.joints);
             }).find("a MakeHuman body has 13380"),
             std::string::npos);
-  EXPECT_NE(message([&] { measureBody(b.vertices, f, data().skeleton, b.joints.topRows(5)); })
-                .find("joint_rest has 5 rows"),
+  EXPECT_NE(message([&] {
+              measureBody(b.vertices, f, data().skeleton, b.joints.topRows(5));
+            }).find("joint_rest has 5 rows"),
             std::string::npos);
   // A body with a hole is capped before its volume is taken; a flipped triangle is an error.
   const double volume = measure(b).volume_m3;

@@ -43,7 +43,12 @@ TEST(LowerChestPlane, StopsAtTheFirstSectionWithoutAnArm) {
   int calls = 0;
   double level = 0;
   const Section s = lowerChestPlane(
-      1.3, [&](double y) { ++calls; return Section{y, calls < 4}; }, level);
+      1.3,
+      [&](double y) {
+        ++calls;
+        return Section{y, calls < 4};
+      },
+      level);
   EXPECT_EQ(calls, 4);
   EXPECT_EQ(level, 1.3 - 3 * 0.005);
   EXPECT_EQ(s.y, level);
@@ -54,7 +59,12 @@ TEST(LowerChestPlane, GivesUpAfterTwentySteps) {
   int calls = 0;
   double level = 0;
   const Section s = lowerChestPlane(
-      1.3, [&](double y) { ++calls; return Section{y, true}; }, level);
+      1.3,
+      [&](double y) {
+        ++calls;
+        return Section{y, true};
+      },
+      level);
   EXPECT_EQ(calls, 21);
   EXPECT_EQ(level, 1.3 - 20 * 0.005);
   EXPECT_TRUE(s.arm_joined);

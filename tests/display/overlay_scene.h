@@ -12,13 +12,12 @@
 
 namespace embody::testing {
 
-inline const cv::Vec3b kRed(0, 0, 255), kGreen(0, 255, 0), kBlue(255, 0, 0),
-    kWhite(255, 255, 255);
+inline const cv::Vec3b kRed(0, 0, 255), kGreen(0, 255, 0), kBlue(255, 0, 0), kWhite(255, 255, 255);
 inline const cv::Vec3b kBlack(0, 0, 0), kGrey(128, 128, 128), kYellow(0, 255, 255),
     kMagenta(255, 0, 255);
 
-inline ::testing::AssertionResult colourNear(const cv::Mat& image, int x, int y,
-                                             cv::Vec3b expected, int tolerance = 2) {
+inline ::testing::AssertionResult colourNear(const cv::Mat& image, int x, int y, cv::Vec3b expected,
+                                             int tolerance = 2) {
   const cv::Vec3b actual = image.at<cv::Vec3b>(y, x);
   for (int c = 0; c < 3; ++c) {
     if (std::abs(actual[c] - expected[c]) > tolerance) {
@@ -63,12 +62,16 @@ inline cv::Mat greyFrame() { return cv::Mat(240, 320, CV_8UC3, cv::Scalar(kGrey)
 
 // Where overlayScene() must and must not have drawn.
 inline void expectOverlayScene(const cv::Mat& shown) {
-  expectColours(shown, {{160, 99, kYellow}, {160, 100, kYellow}, {160, 101, kYellow},
-                        {160, 97, kGrey}, {160, 103, kGrey}, {20, 100, kYellow},
+  expectColours(shown, {{160, 99, kYellow},
+                        {160, 100, kYellow},
+                        {160, 101, kYellow},
+                        {160, 97, kGrey},
+                        {160, 103, kGrey},
+                        {20, 100, kYellow},
                         {310, 100, kGrey}});
-  expectColours(shown, {{50, 50, kMagenta}, {52, 48, kMagenta}, {55, 50, kGrey},
-                        {250, 200, kMagenta}});
-  expectColours(shown, {{200, 160, kBlue},    // the closing side
+  expectColours(shown,
+                {{50, 50, kMagenta}, {52, 48, kMagenta}, {55, 50, kGrey}, {250, 200, kMagenta}});
+  expectColours(shown, {{200, 160, kBlue},  // the closing side
                         {230, 180, kBlue},
                         {215, 170, kGrey}});  // inside: outlines are not filled
 }

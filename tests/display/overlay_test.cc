@@ -22,8 +22,9 @@ TEST(DrawOverlays, WidthsAndRounding) {
   cv::Mat image(60, 60, CV_8UC3, cv::Scalar::all(0));
   Overlay dot{{{30.4f, 29.6f}}, cv::Scalar(kWhite), 5, false, true};  // rounds to (30, 30)
   drawOverlays(std::span(&dot, 1), image);
-  expectColours(image, {{30, 30, kWhite}, {33, 30, kWhite}, {34, 30, kBlack}, {30, 27, kWhite},
-                        {30, 26, kBlack}});
+  expectColours(
+      image,
+      {{30, 30, kWhite}, {33, 30, kWhite}, {34, 30, kBlack}, {30, 27, kWhite}, {30, 26, kBlack}});
   image.setTo(cv::Scalar::all(0));
   Overlay hairline{{{5, 10}, {50, 10}}, cv::Scalar(kWhite), 0.2f, false, false};
   drawOverlays(std::span(&hairline, 1), image);

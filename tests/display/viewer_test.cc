@@ -76,8 +76,12 @@ TEST_F(ViewerTest, QuadrantColoursComeBackPixelExact) {
   expectQuadrants(shown);
   // At 1:1 the quadrant edges fall exactly between pixels 159 | 160 and 119 | 120: no
   // flip, shift or blur.
-  expectColours(shown, {{0, 0, kRed}, {159, 119, kRed}, {160, 119, kGreen},
-                        {159, 120, kBlue}, {160, 120, kWhite}, {319, 239, kWhite}});
+  expectColours(shown, {{0, 0, kRed},
+                        {159, 119, kRed},
+                        {160, 119, kGreen},
+                        {159, 120, kBlue},
+                        {160, 120, kWhite},
+                        {319, 239, kWhite}});
 }
 
 TEST_F(ViewerTest, VisibleWindowShowsTheSame) {
@@ -128,13 +132,16 @@ TEST_F(ViewerTest, OtherAspectRatiosGetBlackBars) {
   ASSERT_TRUE(viewer);
   viewer->show(quadrants(120, 240));  // tall: 120 px wide in the middle of 320
   const cv::Mat shown = viewer->readBack();
-  expectColours(shown, {{50, 120, kBlack}, {270, 120, kBlack}, {130, 60, kRed},
-                        {190, 60, kGreen}, {130, 180, kBlue}, {190, 180, kWhite}});
+  expectColours(shown, {{50, 120, kBlack},
+                        {270, 120, kBlack},
+                        {130, 60, kRed},
+                        {190, 60, kGreen},
+                        {130, 180, kBlue},
+                        {190, 180, kWhite}});
 
   viewer->show(quadrants(640, 120));  // wide: 320x60 in the middle of 240
   const cv::Mat wide = viewer->readBack();
-  expectColours(wide, {{160, 40, kBlack}, {160, 200, kBlack}, {80, 110, kRed},
-                       {240, 130, kWhite}});
+  expectColours(wide, {{160, 40, kBlack}, {160, 200, kBlack}, {80, 110, kRed}, {240, 130, kWhite}});
 }
 
 TEST_F(ViewerTest, RegionOfALargerImageIsShown) {

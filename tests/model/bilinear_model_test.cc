@@ -20,8 +20,8 @@
 #include <vector>
 
 #include "body/body.h"
-#include "model/database.h"
 #include "core/error.h"
+#include "model/database.h"
 #include "model/parts.h"
 #include "model/pca.h"
 #include "synth/database_builder.h"
@@ -263,10 +263,12 @@ TEST(BilinearModelTest, EveryVariantLearnsAndSynthesizes) {
 #if defined(__SANITIZE_ADDRESS__)
         // Under the sanitizer (ten times slower) every option value once, not every
         // combination: the seed's, the default's and no-conjugation with the mean shape.
-        const bool seed = sd == ShapeDefinition::kSeedMean && pf == PoseFrame::kFull && ps == PoseSpace::kGlobalPca;
-        const bool ours = sd == ShapeDefinition::kReferencePose && pf == PoseFrame::kDeformationOnly &&
-                          ps == PoseSpace::kPartPca;
-        const bool none = sd == ShapeDefinition::kSeedMean && pf == PoseFrame::kNone && ps == PoseSpace::kPartPca;
+        const bool seed = sd == ShapeDefinition::kSeedMean && pf == PoseFrame::kFull &&
+                          ps == PoseSpace::kGlobalPca;
+        const bool ours = sd == ShapeDefinition::kReferencePose &&
+                          pf == PoseFrame::kDeformationOnly && ps == PoseSpace::kPartPca;
+        const bool none =
+            sd == ShapeDefinition::kSeedMean && pf == PoseFrame::kNone && ps == PoseSpace::kPartPca;
         if (!seed && !ours && !none) continue;
 #endif
         const BilinearModel model = BilinearModel::learn(w.db, o, w.train);

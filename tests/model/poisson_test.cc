@@ -13,10 +13,10 @@
 #include <string>
 
 #include "core/error.h"
-#include "tests/support/primitives.h"
 #include "model/rotation.h"
 #include "model/topology.h"
 #include "model/triangle_frames.h"
+#include "tests/support/primitives.h"
 
 namespace embody {
 namespace {

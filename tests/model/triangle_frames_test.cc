@@ -14,9 +14,9 @@
 #include <string>
 
 #include "core/error.h"
-#include "tests/support/primitives.h"
 #include "model/rotation.h"
 #include "model/topology.h"
+#include "tests/support/primitives.h"
 
 namespace embody {
 namespace {

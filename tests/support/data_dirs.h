@@ -17,17 +17,17 @@ std::filesystem::path scratchDir();
 
 }  // namespace embody::testing
 
-#define EMBODY_REQUIRE_SHARED_DATA()                                                      \
-  do {                                                                                    \
-    if (::embody::testing::sharedDataDir().empty())                                       \
-      GTEST_SKIP() << "../shared/data is absent (only developers' and CI's checkouts "    \
-                      "have it)";                                                         \
+#define EMBODY_REQUIRE_SHARED_DATA()                                                   \
+  do {                                                                                 \
+    if (::embody::testing::sharedDataDir().empty())                                    \
+      GTEST_SKIP() << "../shared/data is absent (only developers' and CI's checkouts " \
+                      "have it)";                                                      \
   } while (0)
 
 // Accuracy figures on large data are the release build's job: under AddressSanitizer the
 // same code paths run in the smaller tests, and CI's time goes to those.
 #if defined(__SANITIZE_ADDRESS__)
-#define EMBODY_SKIP_UNDER_SANITIZER()                                                     \
+#define EMBODY_SKIP_UNDER_SANITIZER()                                                    \
   GTEST_SKIP() << "accuracy figures on the full default model: release build only (the " \
                   "sanitizer build runs the same code in the smaller tests)"
 #else

@@ -20,9 +20,9 @@ bool haveMakehuman();
 
 }  // namespace embody::testing
 
-#define EMBODY_REQUIRE_MAKEHUMAN()                                                        \
-  do {                                                                                    \
-    if (!::embody::testing::haveMakehuman())                                              \
-      GTEST_SKIP() << "MakeHuman data not in the cache: run scripts/setup.sh (or set "    \
-                      "EMBODY_CACHE)";                                                    \
+#define EMBODY_REQUIRE_MAKEHUMAN()                                                     \
+  do {                                                                                 \
+    if (!::embody::testing::haveMakehuman())                                           \
+      GTEST_SKIP() << "MakeHuman data not in the cache: run scripts/setup.sh (or set " \
+                      "EMBODY_CACHE)";                                                 \
   } while (0)

@@ -1,12 +1,13 @@
 // The registered database: determinism, missing pairs, per-subject pose variation, and
 // the file format's errors.
+#include "model/database.h"
+
 #include <gtest/gtest.h>
 
 #include <fstream>
 
-#include "model/database.h"
-#include "core/error.h"
 #include "body/paths.h"
+#include "core/error.h"
 #include "synth/database_builder.h"
 #include "tests/support/test_data.h"
 
@@ -147,7 +148,8 @@ TEST(Database, MocapFramesArePoses) {
   const ShapedBody body = shapeBody(data(), {});
   const BodyPose pose = subjectPose(data(), options, names.back(), 0, body.joint_rest);
   EXPECT_GT(pose.bone_rotations[data().skeleton.findBone("upperleg01.L")].angularDistance(
-                Eigen::Quaterniond::Identity()), 0.05);
+                Eigen::Quaterniond::Identity()),
+            0.05);
 }
 
 }  // namespace

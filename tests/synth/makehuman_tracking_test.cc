@@ -154,8 +154,7 @@ TEST_F(BodyTopologyTest, VertexCountAndSubset) {
   EMBODY_REQUIRE_MAKEHUMAN();
   const TrackingTopologyOptions defaults;
   for (const TrackingTopology* topology : {base_.get(), body_topology_}) {
-    EXPECT_NEAR(topology->vertexCount(), defaults.target_vertices,
-                0.05 * defaults.target_vertices);
+    EXPECT_NEAR(topology->vertexCount(), defaults.target_vertices, 0.05 * defaults.target_vertices);
     EXPECT_EQ(topology->full_vertex_count, data_->mesh.body_vertex_count);
     ASSERT_FALSE(topology->full_vertex.empty());
     EXPECT_GE(topology->full_vertex.front(), 0);
@@ -214,8 +213,9 @@ TEST_F(BodyTopologyTest, QualityOnShapedAndPosedBodies) {
     const MeshQuality q = measureMeshQuality(v, topology.triangles);
     const MeshQuality fq = measureMeshQuality(full.topRows(rows), full_t);
     std::cout << name << ": tracking min angle " << q.min_angle_deg << " max aspect "
-              << q.max_aspect_ratio << " below 10 deg " << 100 * fractionBelow(v, topology.triangles, 10)
-              << " %; full min angle " << fq.min_angle_deg << " below 10 deg "
+              << q.max_aspect_ratio << " below 10 deg "
+              << 100 * fractionBelow(v, topology.triangles, 10) << " %; full min angle "
+              << fq.min_angle_deg << " below 10 deg "
               << 100 * fractionBelow(full.topRows(rows), full_t, 10) << " %\n";
     return q;
   };
@@ -231,9 +231,11 @@ TEST_F(BodyTopologyTest, QualityOnShapedAndPosedBodies) {
   EXPECT_GT(tall_m, 1.9);
   EXPECT_LT(heavy_m, 1.5);
   std::cout << "examples: a " << tall_m << " m man, a " << heavy_m << " m woman\n";
-  for (const auto& [name, body] : {std::pair{"tall thin man", &tall}, std::pair{"short heavy woman", &heavy}}) {
+  for (const auto& [name, body] :
+       {std::pair{"tall thin man", &tall}, std::pair{"short heavy woman", &heavy}}) {
     for (const char* pose : {"", "run01", "sit01", "genuflect01", "fight01"}) {
-      const Vertices full = *pose ? poseBody(*data_, *body, data_->pose(pose)) : body->rest_vertices;
+      const Vertices full =
+          *pose ? poseBody(*data_, *body, data_->pose(pose)) : body->rest_vertices;
       const MeshQuality q = report(std::string(name) + " " + pose, full);
       EXPECT_EQ(q.degenerate_triangles, 0) << name << pose;
       EXPECT_GE(q.min_angle_deg, o.example_min_angle_deg) << name << pose;
@@ -246,8 +248,9 @@ TEST_F(BodyTopologyTest, QualityOnShapedAndPosedBodies) {
   // fewer tracking triangles than full ones go below 10 degrees (about a third as many).
   const ShapedBody man = shape(1, 0.5, 0.5), woman = shape(0, 0.5, 0.5),
                    strong = shape(1, 0.5, 0.8, 0.9), old = shape(0, 0.4, 0.3, 0.5, 0.9);
-  for (const auto& [name, body] : {std::pair{"man", &man}, std::pair{"woman", &woman},
-                                   std::pair{"strong man", &strong}, std::pair{"old woman", &old}}) {
+  for (const auto& [name, body] :
+       {std::pair{"man", &man}, std::pair{"woman", &woman}, std::pair{"strong man", &strong},
+        std::pair{"old woman", &old}}) {
     const MeshQuality q = report(name, body->rest_vertices);
     EXPECT_EQ(q.degenerate_triangles, 0) << name;
     EXPECT_GE(q.min_angle_deg, 3) << name;
@@ -288,10 +291,10 @@ TEST_F(BodyTopologyTest, ApproximatesTheFullBody) {
     for (int i = 0; i < body_.rows(); i += 997) {
       double brute = std::numeric_limits<double>::infinity();
       for (int t = 0; t < topology->triangles.rows(); ++t) {
-        brute = std::min(brute, pointTriangleDistanceSquared(
-                                    body_.row(i), v.row(topology->triangles(t, 0)),
-                                    v.row(topology->triangles(t, 1)),
-                                    v.row(topology->triangles(t, 2))));
+        brute = std::min(
+            brute, pointTriangleDistanceSquared(body_.row(i), v.row(topology->triangles(t, 0)),
+                                                v.row(topology->triangles(t, 1)),
+                                                v.row(topology->triangles(t, 2))));
       }
       EXPECT_NEAR(d[i], std::sqrt(brute), 1e-12) << i;
     }
@@ -322,8 +325,8 @@ TEST_F(BodyTopologyTest, SerialisesTheBodyTopology) {
   EMBODY_REQUIRE_MAKEHUMAN();
   std::stringstream stream;
   writeTopology(stream, *body_topology_);
-  EXPECT_EQ(stream.str().size(),
-            8 + 16 + 4 * body_topology_->full_vertex.size() + 12 * body_topology_->triangles.rows());
+  EXPECT_EQ(stream.str().size(), 8 + 16 + 4 * body_topology_->full_vertex.size() +
+                                     12 * body_topology_->triangles.rows());
   EXPECT_EQ(readTopology(stream, "body.model"), *body_topology_);
   const std::string bytes = stream.str();
   expectReadError(bytes.substr(0, bytes.size() - 5), "truncated");

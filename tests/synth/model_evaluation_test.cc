@@ -13,17 +13,17 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <tuple>
 #include <vector>
-#include <nlohmann/json.hpp>
 
 #include "body/body.h"
 #include "core/error.h"
-#include "synth/default_models.h"
 #include "model/poisson.h"
 #include "model/triangle_frames.h"
 #include "synth/database_builder.h"
+#include "synth/default_models.h"
 #include "synth/shape_json.h"
 #include "tests/support/test_data.h"
 
@@ -74,8 +74,9 @@ TEST(ModelEvaluation, FiguresAreConsistent) {
   EXPECT_EQ(e.transfer_seen.meshes, 2 * 4);
   EXPECT_EQ(e.novel_poses.size(), 3u);
   EXPECT_EQ(e.reconstruction_novel.meshes, 2 * 3);
-  for (const ErrorStats* st : {&e.reconstruction_seen, &e.transfer_seen, &e.reconstruction_novel,
-                               &e.transfer_novel, &e.offset_transfer_seen, &e.offset_transfer_novel}) {
+  for (const ErrorStats* st :
+       {&e.reconstruction_seen, &e.transfer_seen, &e.reconstruction_novel, &e.transfer_novel,
+        &e.offset_transfer_seen, &e.offset_transfer_novel}) {
     EXPECT_TRUE(std::isfinite(st->mean_mm));
     EXPECT_GT(st->mean_mm, 0);
     EXPECT_GT(st->p95_mm, st->mean_mm);  // a tail, not a typo of the mean
@@ -86,9 +87,11 @@ TEST(ModelEvaluation, FiguresAreConsistent) {
   EXPECT_LT(e.reconstruction_seen.mean_mm, e.transfer_seen.mean_mm);
   EXPECT_GT(e.synthesis_ms, 0);
   EXPECT_GT(e.projection_ms, 0);
-  std::printf("small model: recon seen %.1f mm, transfer seen %.1f mm (offset %.1f), novel %.1f / %.1f mm\n",
-              e.reconstruction_seen.mean_mm, e.transfer_seen.mean_mm, e.offset_transfer_seen.mean_mm,
-              e.reconstruction_novel.mean_mm, e.transfer_novel.mean_mm);
+  std::printf(
+      "small model: recon seen %.1f mm, transfer seen %.1f mm (offset %.1f), novel %.1f / %.1f "
+      "mm\n",
+      e.reconstruction_seen.mean_mm, e.transfer_seen.mean_mm, e.offset_transfer_seen.mean_mm,
+      e.reconstruction_novel.mean_mm, e.transfer_novel.mean_mm);
 }
 
 // The rigid rebuild (BilinearOptions::rebuild_rigidity) where it acts, free of the pose
@@ -174,7 +177,8 @@ TEST(ModelEvaluation, BadInputsAreRejected) {
     evaluateModel(testing::makehuman(), s.db, s.model, o);
     FAIL() << "one held-out subject accepted";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("at least two held-out subjects"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("at least two held-out subjects"), std::string::npos)
+        << e.what();
   }
   o.held_out = {4, 17};
   EXPECT_THROW(evaluateModel(testing::makehuman(), s.db, s.model, o), Error);
@@ -188,7 +192,8 @@ TEST(ModelEvaluation, BadInputsAreRejected) {
     evaluateModel(testing::makehuman(), other, s.model, quick());
     FAIL() << "a database of another topology accepted";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("not the model's topology"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("not the model's topology"), std::string::npos)
+        << e.what();
   }
 }
 
@@ -207,26 +212,26 @@ const ModelEvaluation* defaultEvaluation() {
     o.synthesis_repeats = 20;  // timing only: the figures do not depend on it
     if (!testing::sharedDataDir().empty()) o.mocap_dir = testing::sharedDataDir() / "mocap";
     auto* e = new ModelEvaluation(evaluateModel(testing::makehuman(), db, model, o));
-    std::printf("default model: recon seen %.4f mm, transfer seen %.4f mm, recon novel %.4f mm, "
-                "transfer novel %.4f mm (offset %.4f); height %.4f / %.4f cm, weight %.4f / %.4f "
-                "kg (measured / regressed)\n",
-                e->reconstruction_seen.mean_mm, e->transfer_seen.mean_mm,
-                e->reconstruction_novel.mean_mm, e->transfer_novel.mean_mm,
-                e->offset_transfer_novel.mean_mm, e->measured_biometrics.height_cm,
-                e->regressed_biometrics.height_cm, e->measured_biometrics.weight_kg,
-                e->regressed_biometrics.weight_kg);
+    std::printf(
+        "default model: recon seen %.4f mm, transfer seen %.4f mm, recon novel %.4f mm, "
+        "transfer novel %.4f mm (offset %.4f); height %.4f / %.4f cm, weight %.4f / %.4f "
+        "kg (measured / regressed)\n",
+        e->reconstruction_seen.mean_mm, e->transfer_seen.mean_mm, e->reconstruction_novel.mean_mm,
+        e->transfer_novel.mean_mm, e->offset_transfer_novel.mean_mm,
+        e->measured_biometrics.height_cm, e->regressed_biometrics.height_cm,
+        e->measured_biometrics.weight_kg, e->regressed_biometrics.weight_kg);
     return e;
   }();
   return evaluation;
 }
 
-#define EMBODY_REQUIRE_DEFAULT_MODEL()                                                        \
-  do {                                                                                        \
-    EMBODY_REQUIRE_MAKEHUMAN();                                                               \
-    EMBODY_SKIP_UNDER_SANITIZER();                                                            \
-    if (!defaultEvaluation())                                                                 \
-      GTEST_SKIP() << "no default model in " << defaultModelPath().parent_path()              \
-                   << ": run scripts/setup.sh";                                               \
+#define EMBODY_REQUIRE_DEFAULT_MODEL()                                           \
+  do {                                                                           \
+    EMBODY_REQUIRE_MAKEHUMAN();                                                  \
+    EMBODY_SKIP_UNDER_SANITIZER();                                               \
+    if (!defaultEvaluation())                                                    \
+      GTEST_SKIP() << "no default model in " << defaultModelPath().parent_path() \
+                   << ": run scripts/setup.sh";                                  \
   } while (0)
 
 // Whether the default database has CMU motion poses (named "<clip>@<frame>"): only a
@@ -320,9 +325,8 @@ TEST(ModelEvaluation, DefaultModelHoldsItsBaseline) {
   if (!b.mismatch.empty()) {
     GTEST_SKIP() << "no baseline for this configuration: " << b.mismatch;
   }
-  const auto better = [](const BiometricErrors& m, const BiometricErrors& r, double BiometricErrors::*f) {
-    return std::min(m.*f, r.*f);
-  };
+  const auto better = [](const BiometricErrors& m, const BiometricErrors& r,
+                         double BiometricErrors::*f) { return std::min(m.*f, r.*f); };
   const std::vector<std::tuple<std::string, double, double>> figures = {
       {"reconstruction_mm_seen", e.reconstruction_seen.mean_mm, 0.3},
       {"transfer_mm_seen", e.transfer_seen.mean_mm, 0.3},

@@ -1,12 +1,13 @@
 // The synthetic population against ANSUR II, and the solver that makes each body match.
+#include "synth/population.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <fstream>
 
-#include "core/error.h"
 #include "body/paths.h"
-#include "synth/population.h"
+#include "core/error.h"
 #include "tests/support/test_data.h"
 
 namespace embody {
@@ -85,7 +86,8 @@ TEST(Population, BadAnsurFilesAreClearErrors) {
     EXPECT_NE(std::string(e.what()).find("ANSUR_II_MALE_Public.csv"), std::string::npos);
   }
   {
-    std::ofstream(dir / "ANSUR_II_MALE_Public.csv") << "subjectid,stature,weightkg\r\n1,1750,800\r\n";
+    std::ofstream(dir / "ANSUR_II_MALE_Public.csv")
+        << "subjectid,stature,weightkg\r\n1,1750,800\r\n";
   }
   try {
     readAnsur(dir);
@@ -95,7 +97,8 @@ TEST(Population, BadAnsurFilesAreClearErrors) {
   }
   {
     std::ofstream(dir / "ANSUR_II_MALE_Public.csv")
-        << "subjectid,stature,weightkg,chestcircumference,waistcircumference,buttockcircumference,Age\r\n"
+        << "subjectid,stature,weightkg,chestcircumference,waistcircumference,buttockcircumference,"
+           "Age\r\n"
         << "1,1750,eighty,1000,900,1000,30\r\n";
   }
   try {

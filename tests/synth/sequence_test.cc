@@ -1,15 +1,16 @@
 // Synthetic recordings: what `embody render` writes replays through the capture layer
 // with ground truth that agrees with its own images.
+#include "synth/sequence.h"
+
 #include <gtest/gtest.h>
 
 #include <opencv2/imgproc.hpp>
 
+#include "body/paths.h"
 #include "capture/frame_source.h"
 #include "capture/ply.h"
 #include "capture/recording.h"
 #include "core/error.h"
-#include "body/paths.h"
-#include "synth/sequence.h"
 #include "tests/support/test_data.h"
 #include "tracker/silhouette.h"
 

@@ -73,8 +73,8 @@ SegmentedRun segmentBundled(const std::string& name, int frames) {
 // Frames from `first` on whose IoU reaches `threshold`, as a fraction of those frames.
 double fractionAbove(const std::vector<double>& values, size_t first, double threshold) {
   if (values.size() <= first) return 0;
-  const auto n = std::count_if(values.begin() + first, values.end(),
-                               [&](double v) { return v >= threshold; });
+  const auto n =
+      std::count_if(values.begin() + first, values.end(), [&](double v) { return v >= threshold; });
   return static_cast<double>(n) / static_cast<double>(values.size() - first);
 }
 
@@ -87,8 +87,8 @@ TEST(Pipeline, BackgroundModelFindsTheWalkingPerson) {
   constexpr size_t kLearned = 35;  // frames
   EXPECT_GE(fractionAbove(run.iou, kLearned, 0.75), 0.95);
   EXPECT_LT(fractionAbove(run.iou, 0, 0.75), 0.7) << "the first frames are still learning";
-  const auto ok = std::count(run.status.begin() + kLearned, run.status.end(),
-                             SilhouetteStatus::kOk);
+  const auto ok =
+      std::count(run.status.begin() + kLearned, run.status.end(), SilhouetteStatus::kOk);
   EXPECT_EQ(ok, 75 - static_cast<int>(kLearned)) << "a silhouette on every learned frame";
   EXPECT_EQ(run.report.silhouette_status.at("ok"),
             std::count(run.status.begin(), run.status.end(), SilhouetteStatus::kOk));
