@@ -95,21 +95,19 @@ list(FILTER tests INCLUDE REGEX "^apps_")
 set_tests_properties(${tests} PROPERTIES LABELS "apps;fast")
 
 # The installed package: installs this tree into a scratch prefix, then builds and runs a
-# consumer of find_package(embody) against it (tests/package/).
-set(package_targets embody_core embody_body embody_model embody_capture embody_tracker
-  embody_synth embody)
-if(TARGET embody_display)
-  list(APPEND package_targets embody_display)
+# consumer of find_package(embody) against it (tests/package/). The release build's job:
+# the sanitizer build would rebuild and install every library again for the same check.
+if(NOT EMBODY_SANITIZE)
+  set(package_targets embody_core embody_body embody_model embody_capture embody_tracker
+    embody_synth embody)
+  if(TARGET embody_display)
+    list(APPEND package_targets embody_display)
+  endif()
+  list(JOIN package_targets "," package_targets)
+  add_test(NAME package COMMAND ${CMAKE_COMMAND}
+    -DEMBODY_BUILD=${PROJECT_BINARY_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package
+    -DTARGETS=${package_targets} -DRECORDING=${PROJECT_SOURCE_DIR}/recordings/walk_side.json
+    -DCXX=${CMAKE_CXX_COMPILER} -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run_package_test.cmake)
+  set_tests_properties(package PROPERTIES LABELS "package;slow")
 endif()
-list(JOIN package_targets "," package_targets)
-set(package_sanitize_flags "")
-if(EMBODY_SANITIZE)
-  set(package_sanitize_flags "-fsanitize=address,undefined")
-endif()
-add_test(NAME package COMMAND ${CMAKE_COMMAND}
-  -DEMBODY_BUILD=${PROJECT_BINARY_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package
-  -DTARGETS=${package_targets} -DRECORDING=${PROJECT_SOURCE_DIR}/recordings/walk_side.json
-  -DCXX=${CMAKE_CXX_COMPILER} -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
-  -DSANITIZE_FLAGS=${package_sanitize_flags}
-  -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run_package_test.cmake)
-set_tests_properties(package PROPERTIES LABELS "package;slow")
