@@ -330,8 +330,7 @@ void ModelState::synthesizeBody(Scratch& ws, const Eigen::VectorXd& x, const Eig
       composeMap(st, k, p, ws.maps[k]);
     }
   }
-  const std::lock_guard<std::mutex> lock(poisson_mutex);
-  poisson->solve(ws.maps, out);
+  poisson->solve(ws.maps, ws.poisson, out);
 }
 
 // The body frame of the mesh in ws.R_world for the current shape: G, ws.R_body.

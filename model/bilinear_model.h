@@ -10,7 +10,8 @@
 //
 // Thread-safety: a model is immutable after learn() or load() and may be shared by
 // threads; synthesis and projection write only into a BilinearModel::Workspace, which
-// the caller owns (one per thread).
+// the caller owns (one per thread). No locks are taken: the Poisson rebuild's solve uses
+// the workspace's own PoissonRebuild::Workspace.
 #pragma once
 
 #include <Eigen/Core>

@@ -8,7 +8,6 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <memory>
-#include <mutex>
 #include <string>
 #include <vector>
 
@@ -60,6 +59,7 @@ struct Scratch {
   Eigen::VectorXd p_vec, part_tmp;
   Eigen::VectorXf y_f, part_tmp_f;
   std::vector<Mat3> maps;
+  PoissonRebuild::Workspace poisson;  // the rebuild's solve (sized per model)
   // Projection.
   std::vector<Mat3> mesh_maps, R_world, R_body;
   TriangleParameters mesh_rot, mesh_def;
@@ -108,9 +108,6 @@ struct ModelState {
   std::unique_ptr<PoissonRebuild> poisson;
   Eigen::VectorXd shape_w2, pose_w2;  // squared PCA weights per parameter
   uint64_t id = 0;                    // unique per buildDerived(): a Scratch's cache key
-  // PoissonRebuild::solve keeps its scratch inside the object (model/poisson.h), so the
-  // solve alone is serialised between threads.
-  mutable std::mutex poisson_mutex;
   Eigen::Index max_part_rows = 0;
 
   int F() const { return static_cast<int>(triangles.rows()); }

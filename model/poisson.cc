@@ -4,7 +4,9 @@
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <numeric>
 #include <string>
 
@@ -24,6 +26,35 @@ using ColMatrixX3 = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::ColMajor>;
 
 }  // namespace
 
+// The scratch of one solve (PoissonRebuild::Workspace).
+struct PoissonRebuild::WorkspaceImpl {
+  uint64_t rebuild_id = 0;  // the rebuild it is sized for (Impl::id; 0: none yet)
+  std::vector<Eigen::Vector3d> component_sum;
+  ColMatrixX3 eigen_x;  // Eigen backend: the right-hand sides, solved in place
+#ifdef EMBODY_HAVE_CHOLMOD
+  // Its own cholmod_common: the solve writes into the common it is given (status, and
+  // workspace), so threads must not share one. The factor is only read.
+  cholmod_common common;
+  cholmod_dense* rhs = nullptr;  // n x 3, the right-hand sides, assembled in place
+  cholmod_dense* x = nullptr;    // n x 3, the solution; y, e: solve workspace
+  cholmod_dense* y = nullptr;
+  cholmod_dense* e = nullptr;
+  WorkspaceImpl() { cholmod_start(&common); }
+  ~WorkspaceImpl() {
+    freeDense();
+    cholmod_finish(&common);
+  }
+  void freeDense() {
+    cholmod_free_dense(&x, &common);
+    cholmod_free_dense(&y, &common);
+    cholmod_free_dense(&e, &common);
+    cholmod_free_dense(&rhs, &common);
+  }
+#endif
+  WorkspaceImpl(const WorkspaceImpl&) = delete;
+  WorkspaceImpl& operator=(const WorkspaceImpl&) = delete;
+};
+
 struct PoissonRebuild::Impl {
   int V = 0, F = 0;
   Triangles triangles;
@@ -37,38 +68,31 @@ struct PoissonRebuild::Impl {
   std::vector<int> component_size;
   std::vector<Eigen::Vector3d> component_offset;  // template centroid - template mean
   PoissonOptions::Solver solver = PoissonOptions::Solver::kEigen;
+  uint64_t id = 0;  // unique per rebuild: a workspace's key
 
-  // Per-call scratch (mutable through the const solve).
-  mutable std::vector<Eigen::Vector3d> component_sum;
-  // Eigen backend: the factor of the permuted matrix, rhs/solution in place.
+  // Eigen backend: the factor of the permuted matrix.
   Eigen::SimplicialLLT<SparseMatrix, Eigen::Lower, Eigen::NaturalOrdering<int>> eigen_llt;
-  mutable ColMatrixX3 eigen_x;
 
 #ifdef EMBODY_HAVE_CHOLMOD
-  // CHOLMOD's state, freed by its own destructor (also when the constructor throws).
+  // CHOLMOD's factor, freed by its own destructor (also when the constructor throws).
+  // After construction it is only read: solves use their workspace's cholmod_common.
   struct Cholmod {
     cholmod_common common;
     bool started = false;
     cholmod_factor* factor = nullptr;
-    cholmod_dense* rhs = nullptr;  // n x 3, the right-hand sides, assembled in place
-    cholmod_dense* x = nullptr;    // n x 3, the solution; y, e: solve workspace
-    cholmod_dense* y = nullptr;
-    cholmod_dense* e = nullptr;
     Cholmod() = default;
     Cholmod(const Cholmod&) = delete;
     Cholmod& operator=(const Cholmod&) = delete;
     ~Cholmod() {
       if (!started) return;
-      cholmod_free_dense(&x, &common);
-      cholmod_free_dense(&y, &common);
-      cholmod_free_dense(&e, &common);
-      cholmod_free_dense(&rhs, &common);
       cholmod_free_factor(&factor, &common);
       cholmod_finish(&common);
     }
   };
-  mutable Cholmod cm;
+  Cholmod cm;
 #endif
+  // The workspace of the two-argument solve.
+  mutable Workspace own_workspace;
 
   explicit Impl(const TriangleTemplate& tmpl, const PoissonOptions& options);
   Impl(const Impl&) = delete;
@@ -85,6 +109,8 @@ struct PoissonRebuild::Impl {
   void factorEigen(const SparseMatrix& L, const std::vector<int>& reduced);
   void factorCholmod(const SparseMatrix& L);
 
+  // Sizes w for this rebuild, unless it already is.
+  void prepare(WorkspaceImpl& w) const;
   // Right-hand side of the maps into b (n x 3, column-major, stride n).
   void assemble(const std::vector<Eigen::Matrix3d>& A, double* b) const;
   void checkMaps(const std::vector<Eigen::Matrix3d>& A) const {
@@ -97,6 +123,8 @@ struct PoissonRebuild::Impl {
 
 PoissonRebuild::Impl::Impl(const TriangleTemplate& tmpl, const PoissonOptions& options)
     : V(tmpl.vertexCount()), F(tmpl.triangleCount()), triangles(tmpl.triangles) {
+  static std::atomic<uint64_t> next_id{1};
+  id = next_id++;
   setGradientOperators(tmpl, options);
   // Connected components (union-find over triangle corners); vertices of no triangle
   // are components of their own. One pinned vertex per component: its lowest index.
@@ -166,7 +194,6 @@ std::vector<int> PoissonRebuild::Impl::findComponents() {
 
 void PoissonRebuild::Impl::setComponentOffsets(const TriangleTemplate& tmpl) {
   const int C = static_cast<int>(component_size.size());
-  component_sum.assign(C, Eigen::Vector3d::Zero());
   // Where each component's centroid goes: its template centroid relative to the
   // template's (zero for a single component).
   component_offset.assign(C, Eigen::Vector3d::Zero());
@@ -225,10 +252,9 @@ void PoissonRebuild::Impl::factorEigen(const SparseMatrix& L, const std::vector<
         "PoissonRebuild: the Laplacian of the template is not positive definite "
         "(Eigen SimplicialLLT failed)");
   }
-  eigen_x.resize(n, 3);
 }
 
-// CHOLMOD's factor of L, and the right-hand side, solution and workspace allocated once.
+// CHOLMOD's factor of L.
 void PoissonRebuild::Impl::factorCholmod([[maybe_unused]] const SparseMatrix& L) {
 #ifdef EMBODY_HAVE_CHOLMOD
   cholmod_common& common = cm.common;
@@ -256,14 +282,28 @@ void PoissonRebuild::Impl::factorCholmod([[maybe_unused]] const SparseMatrix& L)
         "(status " +
         std::to_string(common.status) + ")");
   }
-  cm.rhs = cholmod_zeros(n, 3, CHOLMOD_REAL, &common);
-  if (!cm.rhs) throw Error("PoissonRebuild: CHOLMOD could not allocate the right-hand side");
-  // One solve now, so that the solution and workspace are allocated here, not per call.
-  if (!cholmod_solve2(CHOLMOD_A, cm.factor, cm.rhs, nullptr, &cm.x, nullptr, &cm.y, &cm.e,
-                      &common)) {
-    throw Error("PoissonRebuild: CHOLMOD solve failed");
-  }
 #endif
+}
+
+void PoissonRebuild::Impl::prepare(WorkspaceImpl& w) const {
+  if (w.rebuild_id == id) return;
+  w.rebuild_id = 0;  // until sized
+  w.component_sum.assign(component_size.size(), Eigen::Vector3d::Zero());
+  if (solver == PoissonOptions::Solver::kEigen) {
+    w.eigen_x.resize(n, 3);
+  } else {
+#ifdef EMBODY_HAVE_CHOLMOD
+    w.freeDense();
+    w.rhs = cholmod_zeros(n, 3, CHOLMOD_REAL, &w.common);
+    if (!w.rhs) throw Error("PoissonRebuild: CHOLMOD could not allocate the right-hand side");
+    // One solve now, so that the solution and workspace are allocated here, not per call.
+    if (!cholmod_solve2(CHOLMOD_A, cm.factor, w.rhs, nullptr, &w.x, nullptr, &w.y, &w.e,
+                        &w.common)) {
+      throw Error("PoissonRebuild: CHOLMOD solve failed");
+    }
+#endif
+  }
+  w.rebuild_id = id;
 }
 
 void PoissonRebuild::Impl::assemble(const std::vector<Eigen::Matrix3d>& A, double* b) const {
@@ -289,40 +329,54 @@ PoissonRebuild::PoissonRebuild(const TriangleTemplate& tmpl, const PoissonOption
     : impl_(std::make_unique<Impl>(tmpl, options)) {}
 
 PoissonRebuild::~PoissonRebuild() = default;
+PoissonRebuild::Workspace::Workspace() : impl_(std::make_unique<WorkspaceImpl>()) {}
+PoissonRebuild::Workspace::~Workspace() = default;
+PoissonRebuild::Workspace::Workspace(Workspace&&) noexcept = default;
+PoissonRebuild::Workspace& PoissonRebuild::Workspace::operator=(Workspace&&) noexcept = default;
 PoissonRebuild::PoissonRebuild(PoissonRebuild&&) noexcept = default;
 PoissonRebuild& PoissonRebuild::operator=(PoissonRebuild&&) noexcept = default;
 
 void PoissonRebuild::solve(const std::vector<Eigen::Matrix3d>& A, Vertices& out) const {
+  solve(A, impl_->own_workspace, out);
+}
+
+void PoissonRebuild::solve(const std::vector<Eigen::Matrix3d>& A, Workspace& workspace,
+                           Vertices& out) const {
   const Impl& m = *impl_;
   m.checkMaps(A);
+  if (!workspace.impl_) workspace.impl_ = std::make_unique<WorkspaceImpl>();  // moved from
+  WorkspaceImpl& w = *workspace.impl_;
+  m.prepare(w);
   const double* x = nullptr;
   if (m.solver == PoissonOptions::Solver::kEigen) {
-    m.assemble(A, m.eigen_x.data());
+    m.assemble(A, w.eigen_x.data());
     if (m.n > 0) {
-      m.eigen_llt.matrixL().solveInPlace(m.eigen_x);
-      m.eigen_llt.matrixU().solveInPlace(m.eigen_x);
+      m.eigen_llt.matrixL().solveInPlace(w.eigen_x);
+      m.eigen_llt.matrixU().solveInPlace(w.eigen_x);
     }
-    x = m.eigen_x.data();
+    x = w.eigen_x.data();
   } else {
 #ifdef EMBODY_HAVE_CHOLMOD
-    m.assemble(A, static_cast<double*>(m.cm.rhs->x));
+    m.assemble(A, static_cast<double*>(w.rhs->x));
     // The simplicial solve asks for a 4 x n workspace Y (it solves 4 columns at a time)
     // but leaves Y shaped 3 x n for our 3 right-hand sides (CHOLMOD 3.0), so the next call
     // would free and reallocate it: restore the shape it was allocated with.
-    if (!m.cm.factor->is_super && m.cm.y && m.cm.y->ncol == static_cast<size_t>(m.n) &&
-        m.cm.y->nzmax >= 4 * static_cast<size_t>(m.n)) {
-      m.cm.y->nrow = m.cm.y->d = 4;
+    if (!m.cm.factor->is_super && w.y && w.y->ncol == static_cast<size_t>(m.n) &&
+        w.y->nzmax >= 4 * static_cast<size_t>(m.n)) {
+      w.y->nrow = w.y->d = 4;
     }
-    if (!cholmod_solve2(CHOLMOD_A, m.cm.factor, m.cm.rhs, nullptr, &m.cm.x, nullptr, &m.cm.y,
-                        &m.cm.e, &m.cm.common)) {
+    // The factor is only read (the solve writes into X, Y, E and w.common), so threads
+    // with their own workspaces may solve with it at once.
+    if (!cholmod_solve2(CHOLMOD_A, m.cm.factor, w.rhs, nullptr, &w.x, nullptr, &w.y, &w.e,
+                        &w.common)) {
       throw Error("PoissonRebuild: CHOLMOD solve failed");
     }
-    x = static_cast<const double*>(m.cm.x->x);
+    x = static_cast<const double*>(w.x->x);
 #endif
   }
   if (out.rows() != m.V) out.resize(m.V, 3);
   // Pinned vertices at 0; then each component moved to its centroid offset.
-  for (auto& s : m.component_sum) s.setZero();
+  for (auto& s : w.component_sum) s.setZero();
   for (int v = 0; v < m.V; ++v) {
     const int r = m.unknown[v];
     if (r < 0) {
@@ -331,12 +385,12 @@ void PoissonRebuild::solve(const std::vector<Eigen::Matrix3d>& A, Vertices& out)
       out(v, 0) = x[r];
       out(v, 1) = x[r + m.n];
       out(v, 2) = x[r + 2 * m.n];
-      m.component_sum[m.component[v]] += out.row(v).transpose();
+      w.component_sum[m.component[v]] += out.row(v).transpose();
     }
   }
   for (int v = 0; v < m.V; ++v) {
     const int c = m.component[v];
-    out.row(v) += (m.component_offset[c] - m.component_sum[c] / m.component_size[c]).transpose();
+    out.row(v) += (m.component_offset[c] - w.component_sum[c] / m.component_size[c]).transpose();
   }
 }
 

@@ -61,6 +61,8 @@ struct PoissonOptions {
 };
 
 class PoissonRebuild {
+  struct WorkspaceImpl;
+
  public:
   // Builds and factors L from a template mesh. Throws embody::Error on the template's
   // bad input (see TriangleTemplate: indices out of range, degenerate triangles) or when
@@ -74,12 +76,33 @@ class PoissonRebuild {
   PoissonRebuild(const PoissonRebuild&) = delete;
   PoissonRebuild& operator=(const PoissonRebuild&) = delete;
 
+  // The per-solve scratch of solve (right-hand sides, solution, the solver's workspace
+  // and, with CHOLMOD, its own cholmod_common), owned by the caller: one per thread. Sized
+  // on its first solve with a given PoissonRebuild (again when used with another one);
+  // afterwards a solve allocates nothing.
+  class Workspace {
+   public:
+    Workspace();
+    ~Workspace();
+    Workspace(Workspace&&) noexcept;
+    Workspace& operator=(Workspace&&) noexcept;
+    Workspace(const Workspace&) = delete;
+    Workspace& operator=(const Workspace&) = delete;
+
+   private:
+    friend class PoissonRebuild;
+    std::unique_ptr<WorkspaceImpl> impl_;
+  };
+
   // The minimiser of E for the maps A (#F, one per template triangle, e.g. from
   // triangleMaps or composeMaps) into out (#V x 3, centred, metres). out is resized only
-  // when its size is wrong; once sized, a call allocates nothing (the right-hand sides
-  // and solver workspace live inside this object), so solve is NOT safe to call
-  // concurrently on one object: use one PoissonRebuild per thread. Throws embody::Error
-  // when A.size() differs from the triangle count.
+  // when its size is wrong; once out and the workspace are sized, a call allocates
+  // nothing. A PoissonRebuild is immutable after construction (a solve only reads the
+  // factor), so threads may share one, each solving with its own workspace. Throws
+  // embody::Error when A.size() differs from the triangle count.
+  void solve(const std::vector<Eigen::Matrix3d>& A, Workspace& workspace, Vertices& out) const;
+  // The same with a workspace inside this object: NOT safe to call concurrently on one
+  // object.
   void solve(const std::vector<Eigen::Matrix3d>& A, Vertices& out) const;
 
   // E(X) of vertices X (#V x 3) for maps A, m^2 (the triangle areas weigh squared

@@ -1,6 +1,6 @@
 // The Poisson rebuild (model/poisson.h): exact recovery of meshes from their own maps,
 // least squares for inconsistent maps, translation handling, the solver back ends, no
-// allocation per call, bad input. The MakeHuman round trip mesh -> (R, D) -> maps -> mesh
+// allocation per call, concurrent solves with their own workspaces, bad input. The MakeHuman round trip mesh -> (R, D) -> maps -> mesh
 // is in tests/synth/makehuman_tracking_test.cc.
 #include "model/poisson.h"
 
@@ -11,6 +11,7 @@
 #include <iostream>
 #include <random>
 #include <string>
+#include <thread>
 
 #include "core/error.h"
 #include "tests/support/primitives.h"
@@ -315,6 +316,81 @@ TEST(Poisson, SolveKeepsTheOutputStorage) {
       poisson.solve(A, out);
       EXPECT_EQ(out.data(), data);
       EXPECT_LT(maxDistance(out, centred(target)), 1e-12);
+    }
+  }
+}
+
+TEST(Poisson, WorkspaceKeepsItsStorageAndFollowsTheRebuild) {
+  std::mt19937 rng(6);
+  const Mesh cube = subdividedCube(4, 1), tet = tetrahedron();
+  const TriangleTemplate t_cube(cube.vertices, cube.triangles), t_tet(tet.vertices, tet.triangles);
+  for (auto s : solvers()) {
+    const PoissonRebuild p_cube(t_cube, with(s)), p_tet(t_tet, with(s));
+    Maps A_cube, A_tet;
+    triangleMaps(t_cube, jiggle(cube.vertices, 0.05, rng), A_cube);
+    triangleMaps(t_tet, jiggle(tet.vertices, 0.02, rng), A_tet);
+    Vertices ref_cube, ref_tet;
+    p_cube.solve(A_cube, ref_cube);
+    p_tet.solve(A_tet, ref_tet);
+    // One workspace used in turn with two rebuilds of different sizes: re-sized each time.
+    PoissonRebuild::Workspace ws;
+    Vertices out_cube, out_tet;
+    for (int i = 0; i < 3; ++i) {
+      p_cube.solve(A_cube, ws, out_cube);
+      EXPECT_TRUE((out_cube.array() == ref_cube.array()).all()) << static_cast<int>(s);
+      p_tet.solve(A_tet, ws, out_tet);
+      EXPECT_TRUE((out_tet.array() == ref_tet.array()).all()) << static_cast<int>(s);
+    }
+    const double* data = out_cube.data();
+    p_cube.solve(A_cube, ws, out_cube);
+    EXPECT_EQ(out_cube.data(), data);
+    // A moved-from workspace still works; the moved-to one keeps its sizes.
+    PoissonRebuild::Workspace moved = std::move(ws);
+    p_cube.solve(A_cube, moved, out_cube);
+    p_tet.solve(A_tet, ws, out_tet);
+    EXPECT_TRUE((out_cube.array() == ref_cube.array()).all()) << static_cast<int>(s);
+    EXPECT_TRUE((out_tet.array() == ref_tet.array()).all()) << static_cast<int>(s);
+  }
+}
+
+// Two threads solving at once on one rebuild, each with its own workspace and maps, get
+// the single-threaded meshes bit for bit. Two spheres: two components.
+TEST(Poisson, ConcurrentSolvesWithTheirOwnWorkspacesMatchSingleThreaded) {
+  std::mt19937 rng(7);
+  const Mesh a = icosphere(3, 0.1), b = icosphere(2, 0.05, Eigen::Vector3d(0.3, 0, 0));
+  Mesh m;
+  m.vertices.resize(a.vertices.rows() + b.vertices.rows(), 3);
+  m.vertices << a.vertices, b.vertices;
+  m.triangles.resize(a.triangles.rows() + b.triangles.rows(), 3);
+  m.triangles << a.triangles,
+      (b.triangles.array() + static_cast<int>(a.vertices.rows())).matrix();
+  const TriangleTemplate t(m.vertices, m.triangles);
+  constexpr int kThreads = 2, kSets = 2, kIterations = 200;
+  std::vector<Maps> maps(kThreads * kSets);  // thread i: sets i * kSets + j
+  for (Maps& A : maps) triangleMaps(t, jiggle(m.vertices, 0.01, rng), A);
+  // Inconsistent maps too (a least-squares solve, not an exact recovery).
+  for (Eigen::Matrix3d& M : maps[1]) M = M * rotationExp(Eigen::Vector3d(0.02, 0, 0.01));
+  for (auto s : solvers()) {
+    const PoissonRebuild poisson(t, with(s));
+    ASSERT_EQ(poisson.componentCount(), 2);
+    std::vector<Vertices> reference(maps.size());
+    for (size_t j = 0; j < maps.size(); ++j) poisson.solve(maps[j], reference[j]);
+    int mismatches[kThreads] = {};
+    std::vector<std::thread> threads;
+    for (int i = 0; i < kThreads; ++i) {
+      threads.emplace_back([&, i] {
+        PoissonRebuild::Workspace ws;
+        Vertices out;
+        for (int it = 0; it < kIterations; ++it) {
+          const int j = i * kSets + it % kSets;
+          poisson.solve(maps[j], ws, out);
+          if (!(out.array() == reference[j].array()).all()) ++mismatches[i];
+        }
+      });
+    }
+    for (std::thread& th : threads) th.join();
+    for (int i = 0; i < kThreads; ++i) {
+      EXPECT_EQ(mismatches[i], 0) << poisson.solverName() << ", thread " << i;
     }
   }
 }
