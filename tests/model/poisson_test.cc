@@ -1,7 +1,8 @@
 // The Poisson rebuild (model/poisson.h): exact recovery of meshes from their own maps,
 // least squares for inconsistent maps, translation handling, the solver back ends, no
-// allocation per call, concurrent solves with their own workspaces, bad input. The MakeHuman round trip mesh -> (R, D) -> maps -> mesh
-// is in tests/synth/makehuman_tracking_test.cc.
+// allocation per call, concurrent solves with their own workspaces, bad input. The
+// MakeHuman round trip mesh -> (R, D) -> maps -> mesh is in
+// tests/synth/makehuman_tracking_test.cc.
 #include "model/poisson.h"
 
 #include <gtest/gtest.h>
