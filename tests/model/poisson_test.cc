@@ -363,8 +363,7 @@ TEST(Poisson, ConcurrentSolvesWithTheirOwnWorkspacesMatchSingleThreaded) {
   m.vertices.resize(a.vertices.rows() + b.vertices.rows(), 3);
   m.vertices << a.vertices, b.vertices;
   m.triangles.resize(a.triangles.rows() + b.triangles.rows(), 3);
-  m.triangles << a.triangles,
-      (b.triangles.array() + static_cast<int>(a.vertices.rows())).matrix();
+  m.triangles << a.triangles, (b.triangles.array() + static_cast<int>(a.vertices.rows())).matrix();
   const TriangleTemplate t(m.vertices, m.triangles);
   constexpr int kThreads = 2, kSets = 2, kIterations = 200;
   std::vector<Maps> maps(kThreads * kSets);  // thread i: sets i * kSets + j
