@@ -1,7 +1,8 @@
 # The installed package: find_package(embody) gives embody::core, embody::body,
-# embody::model, embody::capture, embody::tracker, embody::synth (and embody::display
-# when built). The libraries are static, so embodyConfig.cmake finds their private
-# dependencies too: the consumer's link line needs them.
+# embody::model, embody::capture, embody::tracker, embody::display (its viewer when built
+# with EMBODY_BUILD_DISPLAY) and embody::synth. The libraries are static, so
+# embodyConfig.cmake finds their private dependencies too: the consumer's link line needs
+# them.
 include(CMakePackageConfigHelpers)
 
 install(EXPORT embodyTargets NAMESPACE embody:: DESTINATION ${EMBODY_INSTALL_CMAKEDIR})
