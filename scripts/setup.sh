@@ -8,7 +8,8 @@
 #   EMBODY_SANITIZE=1  also build the ASan+UBSan tree in <build>-asan
 #   EMBODY_SHARED_DATA  the shared data (CMU motion capture, ANSUR; default
 #                       <repo>/../shared/data), used for the default database if present
-#   CI  when set (CI runs with CI=true), warnings are errors (-DEMBODY_WERROR=ON)
+#   CI  when set (CI runs with CI=true), warnings are errors in the release build
+#       (-DEMBODY_WERROR=ON)
 # Finally it builds the default database and models once into <cache>/models (rebuilt
 # only when the model or synthetic-world sources change): 60 subjects, the last 10 held
 # out of training for `embody eval model`.
@@ -78,8 +79,11 @@ cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=Release "${werror[@]}" > /dev/nu
 cmake --build "$build" -j"$(nproc)"
 if [ "${EMBODY_SANITIZE:-0}" = 1 ]; then
   step "Sanitizer build ($build-asan)"
+  # Warnings are errors in the release build only: GCC's flow analysis under the
+  # sanitizers' instrumentation reports uninitialised reads that are not there (Eigen
+  # members of a std::optional moved, for one).
   cmake -S "$repo" -B "$build-asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEMBODY_SANITIZE=ON \
-    -DEMBODY_BUILD_BENCH=OFF "${werror[@]}" > /dev/null
+    -DEMBODY_BUILD_BENCH=OFF -DEMBODY_WERROR=OFF > /dev/null
   cmake --build "$build-asan" -j"$(nproc)"
 fi
 
