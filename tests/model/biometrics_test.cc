@@ -13,24 +13,10 @@
 #include "core/error.h"
 #include "model/pca.h"
 #include "model/topology.h"
+#include "tests/support/errors.h"
 
 namespace embody {
 namespace {
-
-std::string errorOf(const std::function<void()>& call) {
-  try {
-    call();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no exception)";
-}
-
-#define EXPECT_ERROR_HAS(call, text)                               \
-  do {                                                             \
-    const std::string message_ = errorOf([&] { call; });           \
-    EXPECT_NE(message_.find(text), std::string::npos) << message_; \
-  } while (0)
 
 // ---- The regressor on synthetic data ----------------------------------------------------
 
@@ -193,7 +179,7 @@ TEST(MeasurementRegressorTest, JsonRoundTripIsExact) {
   const auto broken = [&](const std::function<void(nlohmann::json&)>& edit) {
     nlohmann::json b = j;
     edit(b);
-    return errorOf([&] { MeasurementRegressor::fromJson(b); });
+    return testing::errorOf([&] { MeasurementRegressor::fromJson(b); });
   };
   const auto has = [](const std::string& message, const std::string& text) {
     return message.find(text) != std::string::npos;

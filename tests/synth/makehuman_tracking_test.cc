@@ -29,6 +29,7 @@
 #include "model/poisson.h"
 #include "model/topology.h"
 #include "model/triangle_frames.h"
+#include "tests/support/errors.h"
 #include "tests/support/test_data.h"
 
 namespace embody {
@@ -68,21 +69,6 @@ void expectReadError(const std::string& bytes, const std::string& words = "") {
     }
   }
 }
-
-std::string errorOf(const std::function<void()>& call) {
-  try {
-    call();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no exception)";
-}
-
-#define EXPECT_ERROR_HAS(call, text)                               \
-  do {                                                             \
-    const std::string message_ = errorOf([&] { call; });           \
-    EXPECT_NE(message_.find(text), std::string::npos) << message_; \
-  } while (0)
 
 // --- The MakeHuman body.
 
