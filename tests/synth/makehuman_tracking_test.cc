@@ -57,19 +57,6 @@ double fractionBelow(const Vertices& v, const Triangles& t, double degrees) {
   return static_cast<double>(n) / t.rows();
 }
 
-void expectReadError(const std::string& bytes, const std::string& words = "") {
-  std::istringstream in(bytes);
-  try {
-    readTopology(in, "body.model");
-    ADD_FAILURE() << "no error for " << bytes.size() << " bytes";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("body.model"), std::string::npos) << e.what();
-    if (!words.empty()) {
-      EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
-    }
-  }
-}
-
 // --- The MakeHuman body.
 
 class BodyTopologyTest : public ::testing::Test {
@@ -314,8 +301,8 @@ TEST_F(BodyTopologyTest, SerialisesTheBodyTopology) {
   EXPECT_EQ(stream.str().size(), 8 + 16 + 4 * body_topology_->full_vertex.size() +
                                      12 * body_topology_->triangles.rows());
   EXPECT_EQ(readTopology(stream, "body.model"), *body_topology_);
-  const std::string bytes = stream.str();
-  expectReadError(bytes.substr(0, bytes.size() - 5), "truncated");
+  std::istringstream truncated(stream.str().substr(0, stream.str().size() - 5));
+  EXPECT_ERROR_HAS(readTopology(truncated, "body.model"), "body.model: truncated");
 }
 // ---- MakeHuman bodies -----------------------------------------------------------------
 
