@@ -6,6 +6,8 @@
 #   scripts/test.sh --fast       the inner loop: tests labelled fast (ctest -L fast), no
 #                                MakeHuman-heavy or model-training programs; combines
 #                                with --sanitize
+# Test programs run in parallel, one per core (each is single-threaded); the slow ones
+# start first (their COST in tests/CMakeLists.txt).
 set -euo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build=${EMBODY_BUILD:-$repo/build}
@@ -18,7 +20,7 @@ for arg in "$@"; do
     *) ctest_args+=("$arg") ;;
   esac
 done
-set -- ${ctest_args[@]+"${ctest_args[@]}"}
+set -- --parallel "$(nproc)" ${ctest_args[@]+"${ctest_args[@]}"}
 if [ $sanitize = 1 ]; then
   build=$build-asan
   export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}

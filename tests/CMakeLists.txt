@@ -64,6 +64,10 @@ embody_add_test(model_evaluation SOURCES synth/model_evaluation_test.cc
   LABELS "synth;slow")
 target_compile_definitions(embody_model_evaluation_tests PRIVATE
   EMBODY_BASELINE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/baselines")
+# Scheduling for parallel runs (scripts/test.sh): the slow programs first, so that they
+# share the cores from the start (relative minutes of a release run).
+set_tests_properties(synth model_training model_evaluation PROPERTIES COST 5)
+set_tests_properties(body PROPERTIES COST 1)
 
 # The command line: version, help of every subcommand, the main job on a bundled
 # recording, and a clear error for a missing file.

@@ -1,6 +1,8 @@
 #include "display/viewer.h"
 
+#include <dlfcn.h>
 #include <gtest/gtest.h>
+#include <link.h>
 
 #include <cstdlib>
 #include <iostream>
@@ -35,6 +37,22 @@ void expectQuadrants(const cv::Mat& shown) {
   EXPECT_TRUE(colourNear(shown, 3 * w / 4, 3 * h / 4, kWhite));
 }
 
+// Mesa's GL driver (swrast_dri.so) and the X extension libraries are dlopen'ed by GLFW
+// and unloaded again when the last window closes. LeakSanitizer reports at exit, when
+// their code is gone: their one-time allocations then have no frame it can name, and
+// tests/lsan.supp cannot suppress them. Marking every library loaded so far as
+// never-to-be-unloaded keeps them named (and embody's own leaks still reported).
+void keepLoadedLibrariesMapped() {
+  dl_iterate_phdr(
+      [](dl_phdr_info* info, size_t, void*) {
+        if (info->dlpi_name && info->dlpi_name[0] != '\0') {
+          dlopen(info->dlpi_name, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+        }
+        return 0;
+      },
+      nullptr);
+}
+
 ViewerOptions hiddenWindow(int width = 320, int height = 240) {
   ViewerOptions options;
   options.title = "embody viewer test";
@@ -60,6 +78,7 @@ class ViewerTest : public ::testing::Test {
     EXPECT_TRUE(viewer) << error;
     if (viewer) {
       EXPECT_TRUE(error.empty()) << error;
+      keepLoadedLibrariesMapped();
     }
     return viewer;
   }
