@@ -88,9 +88,11 @@ if [ "${EMBODY_SANITIZE:-0}" = 1 ]; then
 fi
 
 # The default database and models: rest + 37 MakeHuman poses, plus 40 CMU frames where
-# the developers' shared motion capture is present. The key is a hash of the sources
-# they come from and the recipe, so a changed model rebuilds and an unchanged one is
-# reused (the sanitizer run reuses the release tree's).
+# the developers' shared motion capture is present. Two keys, hashes of the sources each
+# comes from and its recipe: the database's (the MakeHuman bodies, the synthetic world,
+# the database and topology formats) and the models' (the database's key, the model and
+# the training recipe), so a changed model retrains without resynthesising the database,
+# and an unchanged one is reused (the sanitizer run reuses the release tree's).
 step "Default database and models ($cache/models)"
 models="$cache/models"
 # The binary finds the shared data by itself too (apps/shared_data.h); naming it here
@@ -100,22 +102,37 @@ mocap="$EMBODY_SHARED_DATA/mocap"
 poses=38
 [ -d "$mocap" ] && poses=78
 seed_flags="--shape seed-mean --pose-frame full --pose-space global-pca --rebuild-rigidity 0"
-recipe="database --subjects 60 --poses $poses --seed 1; train --hold-out 10; seed: $seed_flags"
-key=$( (cd "$repo" && { find core body model synth -type f \( -name '*.cc' -o -name '*.h' \); \
-          echo apps/cmd_database.cc; echo apps/cmd_train.cc; } | sort | xargs sha1sum;
-        echo "$recipe") | sha1sum | cut -d' ' -f1)
-if [ -f "$models/key" ] && [ "$(cat "$models/key")" = "$key" ] && [ -f "$models/default.embodymd" ] \
-   && [ -f "$models/seed.embodymd" ]; then
-  echo "up to date"
+database_recipe="database --subjects 60 --poses $poses --seed 1"
+model_recipe="train --hold-out 10; seed: $seed_flags"
+sources_key() {  # sha1 of the named files and folders' sources, then of the extra text
+  local text=$1
+  shift
+  (cd "$repo" && { find "$@" -type f \( -name '*.cc' -o -name '*.h' \) | sort | xargs sha1sum;
+                   echo "$text"; }) | sha1sum | cut -d' ' -f1
+}
+database_key=$(sources_key "$database_recipe" core body synth model/database.h model/database.cc \
+  model/topology.h model/topology.cc model/mesh_quality.h model/mesh_quality.cc \
+  model/biometrics.h model/biometrics.cc apps/cmd_database.cc apps/progress.h apps/shared_data.h)
+model_key=$(sources_key "$database_key; $model_recipe" model apps/cmd_train.cc)
+embody="$build/apps/embody"
+mkdir -p "$models"
+if [ -f "$models/database.key" ] && [ "$(cat "$models/database.key")" = "$database_key" ] \
+   && [ -f "$models/default.embodydb" ]; then
+  echo "database up to date"
 else
-  mkdir -p "$models"
-  rm -f "$models/key"
-  embody="$build/apps/embody"
-  "$embody" database --subjects 60 --poses "$poses" --seed 1 --out "$models/default.embodydb" > /dev/null
+  rm -f "$models/database.key" "$models/key"
+  "$embody" $database_recipe --out "$models/default.embodydb" > /dev/null
   echo "database: 60 subjects x $poses poses"
+  echo "$database_key" > "$models/database.key"
+fi
+if [ -f "$models/key" ] && [ "$(cat "$models/key")" = "$model_key" ] && [ -f "$models/default.embodymd" ] \
+   && [ -f "$models/seed.embodymd" ]; then
+  echo "models up to date"
+else
+  rm -f "$models/key"
   "$embody" train --database "$models/default.embodydb" --hold-out 10 --out "$models/default.embodymd"
   "$embody" train --database "$models/default.embodydb" --hold-out 10 --out "$models/seed.embodymd" \
     $seed_flags
-  echo "$key" > "$models/key"
+  echo "$model_key" > "$models/key"
 fi
 echo "ready: $build/apps/embody"
