@@ -634,6 +634,74 @@ ProjectionResult BilinearModel::projectShape(const Vertices& mesh, const PoseCoe
   return result;
 }
 
+void ShapeEvidence::reset(int shape_components) {
+  information.setZero(shape_components, shape_components);
+  vector.setZero(shape_components);
+  meshes = 0;
+}
+
+void ShapeEvidence::add(const ShapeEvidence& other, double weight) {
+  if (!(weight >= 0)) throw Error("ShapeEvidence::add: weight must be >= 0");
+  if (other.vector.size() != vector.size() || other.information.rows() != information.rows()) {
+    throw Error("ShapeEvidence::add: evidence of " + std::to_string(other.vector.size()) +
+                " shape components added to " + std::to_string(vector.size()));
+  }
+  information += weight * other.information;
+  vector += weight * other.vector;
+  meshes += other.meshes;
+}
+
+void BilinearModel::addShapeEvidence(const Vertices& mesh, const PoseCoefficients& y,
+                                     const ShapeCoefficients& x_now, Workspace& workspace,
+                                     ShapeEvidence& evidence) const {
+  const bilinear::ModelState& m = *impl_;
+  m.checkMesh(mesh, "addShapeEvidence");
+  const int ks = static_cast<int>(m.shape_basis.cols());
+  if (x_now.x.size() != ks || y.y.size() != m.pose_components) {
+    throw Error("BilinearModel::addShapeEvidence: " + std::to_string(x_now.x.size()) +
+                " shape and " + std::to_string(y.y.size()) + " pose coefficients, the model has " +
+                std::to_string(ks) + " and " + std::to_string(m.pose_components));
+  }
+  if (evidence.vector.size() == 0 && evidence.meshes == 0) evidence.reset(ks);
+  if (evidence.vector.size() != ks || evidence.information.rows() != ks) {
+    throw Error("BilinearModel::addShapeEvidence: evidence of " +
+                std::to_string(evidence.vector.size()) + " shape components, the model has " +
+                std::to_string(ks));
+  }
+  bilinear::Scratch& ws = *workspace.scratch_;
+  m.prepare(ws);
+  m.meshFrames(ws, mesh, ws.R_world, ws.mesh_def);
+  m.updateShape(ws, x_now.x);
+  m.toBody(ws);
+  m.shapeEstimate(ws, y.y, ws.s_est, ws.omega);
+  if (ws.weighted_basis.rows() != m.shape_basis.rows() || ws.weighted_basis.cols() != ks) {
+    ws.weighted_basis.resize(m.shape_basis.rows(), ks);
+  }
+  ws.weighted_basis = ws.omega.asDiagonal() * m.shape_basis;
+  evidence.information.noalias() += m.shape_basis.transpose() * ws.weighted_basis;
+  evidence.vector.noalias() += ws.weighted_basis.transpose() * (ws.s_est - m.shape_mean);
+  ++evidence.meshes;
+}
+
+ShapeCoefficients BilinearModel::solveShape(const ShapeEvidence& evidence,
+                                            double prior_weight) const {
+  const bilinear::ModelState& m = *impl_;
+  const int ks = static_cast<int>(m.shape_basis.cols());
+  if (evidence.vector.size() != ks || evidence.information.rows() != ks) {
+    throw Error("BilinearModel::solveShape: evidence of " + std::to_string(evidence.vector.size()) +
+                " shape components, the model has " + std::to_string(ks));
+  }
+  if (evidence.meshes == 0) throw Error("BilinearModel::solveShape: no mesh in the evidence");
+  if (!(prior_weight >= 0)) throw Error("BilinearModel::solveShape: prior_weight must be >= 0");
+  Eigen::MatrixXd normal = evidence.information;
+  if (prior_weight > 0) {
+    normal.diagonal() += prior_weight * m.shape_variances.cwiseMax(1e-12).cwiseInverse();
+  }
+  // The same tiny ridge as the x-step, so that a flat direction stays at the mean.
+  normal.diagonal().array() += 1e-9 * std::max(1.0, normal.diagonal().maxCoeff());
+  return {normal.ldlt().solve(evidence.vector)};
+}
+
 PoseCoefficients BilinearModel::restPose() const {
   return {Eigen::VectorXd::Zero(impl_->pose_components)};
 }

@@ -108,6 +108,21 @@ struct ProjectionOptions {
 // projectShape's defaults: a tighter tolerance for the x-step alone.
 inline constexpr ProjectionOptions kShapeProjectionDefaults{30, 1e-7};
 
+// The x-step's normal equations for meshes of one person (information form, Sec. 4.4):
+// each mesh in its own pose adds B^T Omega B and B^T Omega (s - mean), B the shape basis,
+// s the mesh's per-triangle shape estimates given its pose, Omega their robust weights.
+// Summed over several images or video frames and solved, they give the one shape that
+// explains all of them; the information matrix is also the estimate's inverse covariance
+// (up to the weights' scale).
+struct ShapeEvidence {
+  Eigen::MatrixXd information;  // Ks x Ks, symmetric positive semi-definite
+  Eigen::VectorXd vector;       // Ks
+  int meshes = 0;               // meshes added
+  void reset(int shape_components);
+  // Adds `other` times `weight` (>= 0); throws embody::Error on a size mismatch.
+  void add(const ShapeEvidence& other, double weight = 1.0);
+};
+
 struct ProjectionResult {
   int iterations = 0;      // rounds run, 1..max_iterations
   double last_change = 0;  // the largest coefficient change of the last round
@@ -172,6 +187,18 @@ class BilinearModel {
                                 Workspace& workspace, ShapeCoefficients& x,
                                 Eigen::Isometry3d* world_from_body = nullptr,
                                 const ProjectionOptions& options = kShapeProjectionDefaults) const;
+
+  // Adds the shape evidence of `mesh` (any frame: its global rotation is found as in
+  // project) in pose y to `evidence` (sized by reset() if empty). The robust weights are
+  // taken about shape `x_now` (the current estimate). Same errors as project, and on
+  // coefficient vectors of the wrong size.
+  void addShapeEvidence(const Vertices& mesh, const PoseCoefficients& y,
+                        const ShapeCoefficients& x_now, Workspace& workspace,
+                        ShapeEvidence& evidence) const;
+  // The shape that best explains the summed evidence, shrunk towards the mean shape by
+  // a Gaussian prior of the shape PCA's variances scaled by 1 / prior_weight (0: none).
+  // Throws embody::Error on evidence of the wrong size or without any mesh.
+  ShapeCoefficients solveShape(const ShapeEvidence& evidence, double prior_weight = 0.0) const;
 
   // The coefficients of the rest (reference) pose (zero, by the centring above) and of
   // the mean shape (zero).

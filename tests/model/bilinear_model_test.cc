@@ -26,6 +26,7 @@
 #include "model/pca.h"
 #include "synth/database_builder.h"
 #include "synth/shape_json.h"
+#include "tests/support/errors.h"
 #include "tests/support/test_data.h"
 
 // Counting allocations: malloc (which operator new and Eigen call) is interposed in this
@@ -203,6 +204,52 @@ TEST(BilinearModelTest, ShapeAndPoseSeparate) {
   std::cout << "transfer to the held-out subject: model " << model_sum / n
             << " mm, offset baseline " << offset_sum / n << " mm\n";
   EXPECT_LT(model_sum, 0.75 * offset_sum);
+}
+
+// Shape evidence (information form): one mesh's evidence solved about its projected
+// shape is that shape (the x-step's fixed point); the held-out subject's evidence summed
+// over several poses gives one shape whose rest mesh is as good as the poses' own.
+TEST(BilinearModelTest, ShapeEvidenceSumsOverPosesOfOnePerson) {
+  BilinearModel::Workspace ws;
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const BilinearModel& model = w.model;
+  ShapeEvidence all;
+  double own_sum = 0;
+  int n = 0;
+  Vertices out;
+  for (int p : {2, 6, 9}) {
+    const Vertices& mesh = w.db.meshes[kHeldOut][p];
+    ShapeCoefficients x;
+    PoseCoefficients y;
+    model.project(mesh, ws, x, y);
+    ShapeEvidence one;
+    model.addShapeEvidence(mesh, y, x, ws, one);
+    EXPECT_EQ(one.meshes, 1);
+    const ShapeCoefficients again = model.solveShape(one);
+    EXPECT_LT((again.x - x.x).norm(), 0.02 * std::max(1.0, x.x.norm())) << p;
+    model.addShapeEvidence(mesh, y, x, ws, all);
+    model.synthesize(x, model.restPose(), ws, out);
+    own_sum += meanErrorMm(out, w.db.meshes[kHeldOut][0]);
+    ++n;
+  }
+  EXPECT_EQ(all.meshes, 3);
+  model.synthesize(model.solveShape(all), model.restPose(), ws, out);
+  const double shared_mm = meanErrorMm(out, w.db.meshes[kHeldOut][0]);
+  std::cout << "held-out rest mesh from each pose's shape: " << own_sum / n
+            << " mm, from the summed evidence: " << shared_mm << " mm\n";
+  EXPECT_LT(shared_mm, own_sum / n + 0.5);
+  // A strong prior pulls the shape to the mean.
+  EXPECT_LT(model.solveShape(all, 1e12).x.norm(), 1e-3 * model.solveShape(all).x.norm());
+  ShapeEvidence empty;
+  empty.reset(model.shapeComponentCount());
+  EXPECT_ERROR_HAS(model.solveShape(empty), "no mesh in the evidence");
+  ShapeEvidence other;
+  other.reset(model.shapeComponentCount() + 1);
+  EXPECT_ERROR_HAS(all.add(other), "shape components added to");
+  EXPECT_ERROR_HAS(
+      model.addShapeEvidence(w.db.meshes[0][0], model.restPose(), model.meanShape(), ws, other),
+      "evidence of");
 }
 
 TEST(BilinearModelTest, MissingPairsDegradeGracefully) {
