@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <string>
 
 #include "core/error.h"
@@ -68,53 +69,59 @@ void projectAll(const Vertices& vertices, const ImageCamera& camera, double min_
   }
 }
 
-// Fills every mask pixel whose centre is inside or on the triangle (a, b, c), mask pixels.
+// floor and ceil of x in (-2^31, 2^31) without a libm call (baseline x86-64 has no
+// SSE4.1 rounding instruction): the rasteriser calls them per row.
+inline int floorSmall(double x) {
+  const int t = static_cast<int>(x);
+  return t - (x < t);
+}
+inline int ceilSmall(double x) {
+  const int t = static_cast<int>(x);
+  return t + (x > t);
+}
+
+// Fills every mask pixel whose centre is inside or on the triangle (a, b, c), mask pixels:
+// scanlines between the edge from the top to the bottom vertex and the two others.
 void fillTriangle(Eigen::Vector2d a, Eigen::Vector2d b, Eigen::Vector2d c, cv::Mat& mask) {
-  double area2 = (b - a).x() * (c - a).y() - (b - a).y() * (c - a).x();
-  if (!(std::abs(area2) > 1e-12)) return;  // degenerate (or NaN): covers no area
-  if (area2 < 0) std::swap(b, c);          // counter-clockwise in pixel coordinates
-  const int x0 = std::max(0, static_cast<int>(std::ceil(std::min({a.x(), b.x(), c.x()}))));
-  const int x1 =
-      std::min(mask.cols - 1, static_cast<int>(std::floor(std::max({a.x(), b.x(), c.x()}))));
-  const int y0 = std::max(0, static_cast<int>(std::ceil(std::min({a.y(), b.y(), c.y()}))));
-  const int y1 =
-      std::min(mask.rows - 1, static_cast<int>(std::floor(std::max({a.y(), b.y(), c.y()}))));
-  if (x0 > x1 || y0 > y1) return;
-  // Edge functions e(p) = (q1 - q0) x (p - q0) >= 0 inside; a small tolerance keeps the
-  // pixel centres on shared edges (the footprint has no cracks).
-  struct Edge {
-    double dx, dy, value;  // value at (x0, y)
+  if (!(a.allFinite() && b.allFinite() && c.allFinite())) return;
+  if (a.y() > b.y()) std::swap(a, b);
+  if (b.y() > c.y()) std::swap(b, c);
+  if (a.y() > b.y()) std::swap(a, b);
+  const double height = c.y() - a.y();
+  // No area (or NaN), or wholly off the mask.
+  if (!(height > 0) || !(c.y() >= 0) || !(a.y() <= mask.rows - 1)) return;
+  const double min_x = std::min({a.x(), b.x(), c.x()}), max_x = std::max({a.x(), b.x(), c.x()});
+  if (!(max_x >= 0 && min_x <= mask.cols - 1)) return;
+  // Pixel centres on an edge count (a hair's tolerance): shared edges leave no cracks.
+  constexpr double kTolerance = 1e-9;
+  const int y_begin = std::max(0, ceilSmall(std::max(a.y(), -1.0)));
+  const int y_mid = ceilSmall(std::clamp(b.y(), -1.0, mask.rows + 1.0));
+  const int y_end = std::min(mask.rows - 1, floorSmall(std::min(c.y(), mask.rows + 1.0)));
+  const double long_slope = (c.x() - a.x()) / height;
+  const double x_limit = mask.cols + 1.0;
+  const auto span = [&](int y, double x_short) {
+    const double x_long = a.x() + (y - a.y()) * long_slope;
+    const double lo = std::min(x_long, x_short) - kTolerance;
+    const double hi = std::max(x_long, x_short) + kTolerance;
+    const int from = std::max(0, ceilSmall(std::clamp(lo, -1.0, x_limit)));
+    const int to = std::min(mask.cols - 1, floorSmall(std::clamp(hi, -1.0, x_limit)));
+    if (from <= to)
+      std::memset(mask.ptr<uint8_t>(y) + from, 255, static_cast<size_t>(to - from + 1));
   };
-  const auto edge = [&](const Eigen::Vector2d& p, const Eigen::Vector2d& q, double y) {
-    return Edge{q.x() - p.x(), q.y() - p.y(),
-                (q.x() - p.x()) * (y - p.y()) - (q.y() - p.y()) * (x0 - p.x())};
-  };
-  const double eps = -1e-9 * std::abs(area2);
-  for (int y = y0; y <= y1; ++y) {
-    Edge e0 = edge(a, b, y), e1 = edge(b, c, y), e2 = edge(c, a, y);
-    uint8_t* row = mask.ptr<uint8_t>(y);
-    // Each edge function falls by dy per pixel step in x: find the span where all three
-    // are >= eps, then fill it.
-    double lo = x0, hi = x1;
-    bool empty = false;
-    for (const Edge& e : {e0, e1, e2}) {
-      // value - dy * (x - x0) >= eps
-      if (e.dy > 0) {
-        hi = std::min(hi, x0 + std::floor((e.value - eps) / e.dy));
-      } else if (e.dy < 0) {
-        lo = std::max(lo, x0 + std::ceil((e.value - eps) / e.dy));
-      } else if (e.value < eps) {
-        empty = true;
-      }
+  if (b.y() > a.y()) {  // upper part: rows above b, between a -> c and a -> b
+    const double slope = (b.x() - a.x()) / (b.y() - a.y());
+    for (int y = y_begin, end = std::min(y_mid - 1, y_end); y <= end; ++y) {
+      span(y, a.x() + (y - a.y()) * slope);
     }
-    if (empty || lo > hi) continue;
-    std::fill(row + static_cast<int>(lo), row + static_cast<int>(hi) + 1, uint8_t{255});
   }
+  // Lower part: rows from b down, between a -> c and b -> c (a flat bottom: just b).
+  const double slope = c.y() > b.y() ? (c.x() - b.x()) / (c.y() - b.y()) : 0.0;
+  for (int y = std::max(y_begin, y_mid); y <= y_end; ++y) span(y, b.x() + (y - b.y()) * slope);
 }
 
 void render(const Triangles& triangles, const std::vector<Eigen::Vector2d>& pixels,
             const std::vector<uint8_t>& usable, const ImageCamera& camera, int downscale,
-            cv::Mat& mask) {
+            bool front_faces_only, cv::Mat& mask) {
   const int cols = (camera.width + downscale - 1) / downscale;
   const int rows = (camera.height + downscale - 1) / downscale;
   mask.create(rows, cols, CV_8UC1);
@@ -123,7 +130,15 @@ void render(const Triangles& triangles, const std::vector<Eigen::Vector2d>& pixe
   for (Eigen::Index f = 0; f < triangles.rows(); ++f) {
     const int i = triangles(f, 0), j = triangles(f, 1), k = triangles(f, 2);
     if (!usable[i] || !usable[j] || !usable[k]) continue;
-    fillTriangle(toMask(pixels[i], n), toMask(pixels[j], n), toMask(pixels[k], n), mask);
+    const Eigen::Vector2d& a = pixels[i];
+    const Eigen::Vector2d& b = pixels[j];
+    const Eigen::Vector2d& c = pixels[k];
+    // Projection keeps orientation (in front of the camera): a triangle facing the camera
+    // (n . view < 0, counter-clockwise from outside) runs clockwise in pixels, y down.
+    if (front_faces_only && !((b - a).x() * (c - a).y() - (b - a).y() * (c - a).x() < 0)) {
+      continue;
+    }
+    fillTriangle(toMask(a, n), toMask(b, n), toMask(c, n), mask);
   }
 }
 
@@ -150,16 +165,15 @@ void ModelSilhouetteOptions::Check() const {
 }
 
 void renderModelMask(const Vertices& vertices, const Triangles& triangles,
-                     const ImageCamera& camera, int downscale, double min_depth_m, cv::Mat& mask) {
-  ModelSilhouetteOptions options;
-  options.mask_downscale = downscale;
-  options.min_depth_m = min_depth_m;
+                     const ImageCamera& camera, const ModelSilhouetteOptions& options,
+                     cv::Mat& mask) {
   options.Check();
   checkMesh(vertices, triangles, "renderModelMask");
   checkCamera(camera, "renderModelMask");
   thread_local RenderScratch scratch;
-  projectAll(vertices, camera, min_depth_m, scratch.pixels, scratch.usable);
-  render(triangles, scratch.pixels, scratch.usable, camera, downscale, mask);
+  projectAll(vertices, camera, options.min_depth_m, scratch.pixels, scratch.usable);
+  render(triangles, scratch.pixels, scratch.usable, camera, options.mask_downscale,
+         options.front_faces_only, mask);
 }
 
 double silhouetteIoU(const cv::Mat& mask_a, const cv::Mat& mask_b, const cv::Mat& valid_region) {
@@ -201,7 +215,8 @@ void ModelSilhouette::compute(const Vertices& vertices, const Triangles& triangl
   checkCamera(camera, "ModelSilhouette::compute");
   const Eigen::Index nv = vertices.rows();
   projectAll(vertices, camera, options.min_depth_m, pixels_, usable_);
-  render(triangles, pixels_, usable_, camera, options.mask_downscale, mask_);
+  render(triangles, pixels_, usable_, camera, options.mask_downscale, options.front_faces_only,
+         mask_);
 
   // Facing per triangle; area-weighted vertex normals (the unnormalised cross product is
   // twice the area times the unit normal).

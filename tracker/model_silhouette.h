@@ -28,6 +28,10 @@ struct ModelSilhouetteOptions {
   // Perspective: a triangle with a vertex nearer than this in front of the camera (camera
   // z, metres) is neither rendered nor used for the rim (no near-plane clipping).
   double min_depth_m = 1e-3;
+  // Render only the triangles facing the camera: for a closed mesh the footprint is the
+  // same (every ray into it enters through a front face) at half the cost. Leave it off
+  // for a mesh with holes, whose back faces show through them.
+  bool front_faces_only = false;
 
   // Throws embody::Error naming the first field out of range.
   void Check() const;
@@ -41,12 +45,13 @@ struct OutlineVertex {
 };
 
 // The footprint of the triangles (filled, pixel centres inside or on a triangle) into
-// `mask` (CV_8UC1, 255 inside, 0 outside) of the image's size divided by `downscale` as
-// above, reusing its buffer. Perspective: triangles with a vertex nearer than
-// `min_depth_m` are skipped. Throws embody::Error on an empty mesh, a triangle index out
-// of range, a camera of non-positive size or downscale < 1.
+// `mask` (CV_8UC1, 255 inside, 0 outside) of the image's size over
+// options.mask_downscale, reusing its buffer. Perspective: triangles with a vertex nearer
+// than options.min_depth_m are skipped. Throws embody::Error on an empty mesh, a triangle
+// index out of range, a camera of non-positive size or bad options.
 void renderModelMask(const Vertices& vertices, const Triangles& triangles,
-                     const ImageCamera& camera, int downscale, double min_depth_m, cv::Mat& mask);
+                     const ImageCamera& camera, const ModelSilhouetteOptions& options,
+                     cv::Mat& mask);
 
 // Intersection over union of the nonzero pixels of two masks (CV_8UC1, same size),
 // counting only pixels where `valid_region` (CV_8UC1 of the same size, nonzero = known)

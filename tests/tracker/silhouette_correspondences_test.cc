@@ -483,6 +483,64 @@ TEST(SilhouetteIoUTest, SelfDisjointAndKnownOverlap) {
   EXPECT_DOUBLE_EQ(silhouetteIoU(a, empty), 0.0);
 }
 
+// Brute force: the mask is exactly the pixel centres inside the triangles (up to centres
+// within a hair of an edge), for triangles of all shapes, partly or wholly off the image.
+TEST(ModelSilhouetteTest, MaskIsThePixelCentresInsideTheTriangles) {
+  // Pixel = world (x, y): scale 1, principal point 0.
+  const ImageCamera camera =
+      ImageCamera::orthographic(64, 48, Eigen::Matrix3d::Identity(), 1.0, {0.0, 0.0});
+  cv::RNG rng(7);
+  for (int trial = 0; trial < 200; ++trial) {
+    Vertices v(3, 3);
+    for (int i = 0; i < 3; ++i) {
+      v.row(i) << rng.uniform(-20.0, 84.0), rng.uniform(-20.0, 68.0), 1.0;
+    }
+    if (trial % 4 == 0) v(1, 1) = v(0, 1);  // a horizontal edge
+    Triangles t(1, 3);
+    t << 0, 1, 2;
+    if (trial % 2) t << 0, 2, 1;  // either orientation fills
+    cv::Mat mask;
+    renderModelMask(v, t, camera, {}, mask);
+    const Eigen::Vector2d a = v.row(0).head<2>(), b = v.row(1).head<2>(), c = v.row(2).head<2>();
+    const auto cross = [](const Eigen::Vector2d& p, const Eigen::Vector2d& q,
+                          const Eigen::Vector2d& x) {
+      return (q - p).x() * (x - p).y() - (q - p).y() * (x - p).x();
+    };
+    const double area2 = cross(a, b, c);
+    for (int y = 0; y < 48; ++y) {
+      for (int x = 0; x < 64; ++x) {
+        const Eigen::Vector2d p(x, y);
+        // Signed distances (pixels) to the three edge lines, positive inside.
+        const double d0 = cross(a, b, p) / area2 * std::abs(area2) / (b - a).norm();
+        const double d1 = cross(b, c, p) / area2 * std::abs(area2) / (c - b).norm();
+        const double d2 = cross(c, a, p) / area2 * std::abs(area2) / (a - c).norm();
+        const double inside = std::min({d0, d1, d2});
+        if (std::abs(inside) < 1e-6) continue;  // on an edge: either way
+        EXPECT_EQ(mask.at<uint8_t>(y, x) != 0, inside > 0) << trial << " " << x << "," << y;
+      }
+    }
+  }
+}
+
+// A closed mesh's front faces cover its whole footprint; an open one's do not.
+TEST(ModelSilhouetteTest, FrontFacesOnlyKeepsAClosedMeshsFootprint) {
+  const ImageCamera camera = orthographicCamera();
+  const Mesh sphere = icosphere(12, kRadius, Eigen::Vector3d(0.1, 0, 2));
+  ModelSilhouetteOptions front;
+  front.front_faces_only = true;
+  cv::Mat all, front_only;
+  renderModelMask(sphere.vertices, sphere.triangles, camera, {}, all);
+  renderModelMask(sphere.vertices, sphere.triangles, camera, front, front_only);
+  EXPECT_GT(cv::countNonZero(all), 50000);
+  EXPECT_EQ(cv::countNonZero(all != front_only), 0);
+  // The grid faces +z, away from this camera (it looks along +z): all back faces.
+  const Mesh grid = bumpedGrid(8, 8, 0.1);
+  renderModelMask(grid.vertices, grid.triangles, camera, {}, all);
+  renderModelMask(grid.vertices, grid.triangles, camera, front, front_only);
+  EXPECT_GT(cv::countNonZero(all), 50000);
+  EXPECT_EQ(cv::countNonZero(front_only), 0);
+}
+
 TEST(ModelSilhouetteTest, PerspectiveSkipsTrianglesBehindTheCamera) {
   const ImageCamera camera = perspectiveCamera();
   // A sphere around the camera: only the half in front can be drawn.
@@ -510,10 +568,12 @@ TEST(SilhouetteCorrespondencesTest, BadInputIsAnError) {
   bad(3, 1) = static_cast<int>(sphere.vertices.rows());
   EXPECT_ERROR_HAS(model.compute(sphere.vertices, bad, camera), "ModelSilhouette::compute");
   cv::Mat mask;
-  EXPECT_ERROR_HAS(renderModelMask(sphere.vertices, bad, camera, 1, 1e-3, mask), "renderModelMask");
-  EXPECT_ERROR_HAS(renderModelMask(sphere.vertices, sphere.triangles, camera, 0, 1e-3, mask),
-                   "mask_downscale");
+  EXPECT_ERROR_HAS(renderModelMask(sphere.vertices, bad, camera, {}, mask), "renderModelMask");
   ModelSilhouetteOptions options;
+  options.mask_downscale = 0;
+  EXPECT_ERROR_HAS(renderModelMask(sphere.vertices, sphere.triangles, camera, options, mask),
+                   "mask_downscale");
+  options = {};
   options.outline_tolerance_px = 0;
   EXPECT_ERROR_HAS(model.compute(sphere.vertices, sphere.triangles, camera, options),
                    "outline_tolerance_px");
