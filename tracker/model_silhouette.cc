@@ -80,6 +80,15 @@ inline int ceilSmall(double x) {
   return t + (x > t);
 }
 
+// Most spans of a dense mesh are a few pixels: a plain loop beats a call to memset.
+inline void fillSpan(uint8_t* p, int n) {
+  if (n > 32) {
+    std::memset(p, 255, static_cast<size_t>(n));
+    return;
+  }
+  for (int i = 0; i < n; ++i) p[i] = 255;
+}
+
 // Fills every mask pixel whose centre is inside or on the triangle (a, b, c), mask pixels:
 // scanlines between the edge from the top to the bottom vertex and the two others.
 void fillTriangle(Eigen::Vector2d a, Eigen::Vector2d b, Eigen::Vector2d c, cv::Mat& mask) {
@@ -105,8 +114,7 @@ void fillTriangle(Eigen::Vector2d a, Eigen::Vector2d b, Eigen::Vector2d c, cv::M
     const double hi = std::max(x_long, x_short) + kTolerance;
     const int from = std::max(0, ceilSmall(std::clamp(lo, -1.0, x_limit)));
     const int to = std::min(mask.cols - 1, floorSmall(std::clamp(hi, -1.0, x_limit)));
-    if (from <= to)
-      std::memset(mask.ptr<uint8_t>(y) + from, 255, static_cast<size_t>(to - from + 1));
+    if (from <= to) fillSpan(mask.ptr<uint8_t>(y) + from, to - from + 1);
   };
   if (b.y() > a.y()) {  // upper part: rows above b, between a -> c and a -> b
     const double slope = (b.x() - a.x()) / (b.y() - a.y());
@@ -119,31 +127,36 @@ void fillTriangle(Eigen::Vector2d a, Eigen::Vector2d b, Eigen::Vector2d c, cv::M
   for (int y = std::max(y_begin, y_mid); y <= y_end; ++y) span(y, b.x() + (y - b.y()) * slope);
 }
 
+// `mask_pixels` is a buffer for the vertices in mask pixels (unused at downscale 1).
 void render(const Triangles& triangles, const std::vector<Eigen::Vector2d>& pixels,
             const std::vector<uint8_t>& usable, const ImageCamera& camera, int downscale,
-            bool front_faces_only, cv::Mat& mask) {
+            bool front_faces_only, std::vector<Eigen::Vector2d>& mask_pixels, cv::Mat& mask) {
   const int cols = (camera.width + downscale - 1) / downscale;
   const int rows = (camera.height + downscale - 1) / downscale;
   mask.create(rows, cols, CV_8UC1);
   mask.setTo(0);
-  const double n = downscale;
+  const std::vector<Eigen::Vector2d>* in_mask = &pixels;
+  if (downscale > 1) {
+    mask_pixels.resize(pixels.size());
+    for (size_t i = 0; i < pixels.size(); ++i) mask_pixels[i] = toMask(pixels[i], downscale);
+    in_mask = &mask_pixels;
+  }
+  const std::vector<Eigen::Vector2d>& p = *in_mask;
   for (Eigen::Index f = 0; f < triangles.rows(); ++f) {
     const int i = triangles(f, 0), j = triangles(f, 1), k = triangles(f, 2);
     if (!usable[i] || !usable[j] || !usable[k]) continue;
-    const Eigen::Vector2d& a = pixels[i];
-    const Eigen::Vector2d& b = pixels[j];
-    const Eigen::Vector2d& c = pixels[k];
+    const Eigen::Vector2d &a = p[i], &b = p[j], &c = p[k];
     // Projection keeps orientation (in front of the camera): a triangle facing the camera
     // (n . view < 0, counter-clockwise from outside) runs clockwise in pixels, y down.
     if (front_faces_only && !((b - a).x() * (c - a).y() - (b - a).y() * (c - a).x() < 0)) {
       continue;
     }
-    fillTriangle(toMask(a, n), toMask(b, n), toMask(c, n), mask);
+    fillTriangle(a, b, c, mask);
   }
 }
 
 struct RenderScratch {
-  std::vector<Eigen::Vector2d> pixels;
+  std::vector<Eigen::Vector2d> pixels, mask_pixels;
   std::vector<uint8_t> usable;
 };
 
@@ -173,7 +186,7 @@ void renderModelMask(const Vertices& vertices, const Triangles& triangles,
   thread_local RenderScratch scratch;
   projectAll(vertices, camera, options.min_depth_m, scratch.pixels, scratch.usable);
   render(triangles, scratch.pixels, scratch.usable, camera, options.mask_downscale,
-         options.front_faces_only, mask);
+         options.front_faces_only, scratch.mask_pixels, mask);
 }
 
 double silhouetteIoU(const cv::Mat& mask_a, const cv::Mat& mask_b, const cv::Mat& valid_region) {
@@ -216,7 +229,7 @@ void ModelSilhouette::compute(const Vertices& vertices, const Triangles& triangl
   const Eigen::Index nv = vertices.rows();
   projectAll(vertices, camera, options.min_depth_m, pixels_, usable_);
   render(triangles, pixels_, usable_, camera, options.mask_downscale, options.front_faces_only,
-         mask_);
+         mask_pixels_, mask_);
 
   // Facing per triangle; area-weighted vertex normals (the unnormalised cross product is
   // twice the area times the unit normal).

@@ -89,9 +89,10 @@ class ModelSilhouette {
   cv::Mat mask_;
   std::vector<OutlineVertex> outline_;
   Vertices vertex_normals_;
-  std::vector<Eigen::Vector2d> pixels_;  // projections, image pixels
-  std::vector<uint8_t> usable_;          // perspective: in front of min_depth_m
-  std::vector<uint8_t> facing_;          // per vertex: bit 0 front, bit 1 back triangle
+  std::vector<Eigen::Vector2d> pixels_;       // projections, image pixels
+  std::vector<Eigen::Vector2d> mask_pixels_;  // the same in mask pixels (downscaled)
+  std::vector<uint8_t> usable_;               // perspective: in front of min_depth_m
+  std::vector<uint8_t> facing_;               // per vertex: bit 0 front, bit 1 back triangle
   int rim_count_ = 0;
 };
 
