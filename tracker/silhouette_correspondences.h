@@ -9,7 +9,6 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
-#include "core/mesh.h"
 #include "tracker/image_camera.h"
 #include "tracker/model_silhouette.h"
 #include "tracker/silhouette.h"
