@@ -28,8 +28,11 @@
 // L^T L (the 2-ring of each vertex), plus the pairs of vertices of every multi-vertex
 // point declared to the constructor. The ordering and symbolic factorisation are done
 // once; a solve assembles, factors numerically and back-substitutes, reusing its
-// buffers. Cost: see bench/laplace_bench.cc (about a second at 4000 vertices on one
-// slow core: the 2-ring fill makes the factor dense-ish).
+// buffers (Eigen's SimplicialLLT still allocates its small per-factorisation scratch).
+// Cost (bench/laplace_bench.cc, one core of the build machine, Eigen's simplicial LL^T):
+// per solve 7 ms CPU at 252 vertices, 0.11 s at 1000, 2 s at 4000 vertices: the 2-ring
+// pattern's fill in the 3#V unknowns makes the factor 3.9M nonzeros there, far from a
+// per-frame budget at tracking resolution (see the report of the fit-laplace branch).
 #pragma once
 
 #include <Eigen/Core>
