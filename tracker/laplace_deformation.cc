@@ -138,7 +138,7 @@ struct LaplaceDeformation::Impl {
   SparseMatrix A;  // upper triangle of the permuted 3V system
   Eigen::SimplicialLLT<SparseMatrix, Eigen::Upper, Eigen::NaturalOrdering<int>> llt;
   Eigen::VectorXd rhs, x;
-  Vertices reference, lap_rhs;  // v0; w_L-free L^T delta (#V x 3)
+  Vertices reference, lap_rhs, delta;  // v0; L^T delta (without w_L); delta = L v0
   std::vector<double> ray_residuals, plane_residuals;
 
   int findBlock(int i, int j) const {
@@ -312,6 +312,7 @@ void LaplaceDeformation::Impl::build(const std::vector<std::vector<int>>& groups
   rhs.resize(n);
   x.resize(n);
   lap_rhs.resize(V, 3);
+  delta.resize(V, 3);
 }
 
 // Builds the message only when throwing: a valid solve allocates nothing here.
@@ -486,7 +487,7 @@ void LaplaceDeformation::setReference(const Vertices& reference) {
     m.ltl_value[m.ltl_block[e]] += m.l_val[m.ltl_a[e]] * m.l_val[m.ltl_b[e]];
   }
   Vertices& lv = m.lap_rhs;  // first delta = L v0, then L^T delta (L is symmetric)
-  Vertices delta(m.V, 3);
+  Vertices& delta = m.delta;
   for (int i = 0; i < m.V; ++i) {
     Eigen::RowVector3d s = Eigen::RowVector3d::Zero();
     for (int e = m.l_start[i]; e < m.l_start[i + 1]; ++e)

@@ -65,7 +65,8 @@ class LaplaceConstraints {
   // Point = vertex `vertex` on the line ray.origin + s ray.direction.
   void addRay(int vertex, const ViewRay& ray, double weight = 1.0);
   // Point = sum_a point_weights[a] * vertex vertices[a] (same lengths, weights >= 0,
-  // summing to 1; a multi-vertex point must have been declared to the constructor).
+  // summing to 1). A multi-vertex point's vertices must be coupled in the pattern:
+  // declared together to the constructor, or each in the others' 2-ring.
   void addRay(std::span<const int> vertices, std::span<const double> point_weights,
               const ViewRay& ray, double weight = 1.0);
   // Point on the plane through `point_on_plane` (m) with normal `normal` (any length > 0;
