@@ -1,0 +1,809 @@
+#include "tracker/camera_calibration.h"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/QR>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <string>
+
+#include "core/error.h"
+
+namespace embody {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Fixed-capacity dynamic matrices: at most 11 parameters (full K + R + t), so the
+// Levenberg-Marquardt solver never touches the heap.
+constexpr int kMaxParams = 11;
+using ParamVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxParams, 1>;
+using ParamMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxParams, kMaxParams>;
+using PointJacobian = Eigen::Matrix<double, 2, Eigen::Dynamic, 0, 2, kMaxParams>;
+
+std::string str(double value) {
+  std::ostringstream out;
+  out << value;
+  return out.str();
+}
+
+// The correspondences of one call, validated.
+struct Data {
+  const std::vector<Eigen::Vector3d>& points;
+  const std::vector<Eigen::Vector2d>& pixels;
+  const std::vector<double>& weights;
+
+  int size() const { return static_cast<int>(points.size()); }
+  double weight(int i) const { return weights.empty() ? 1.0 : weights[i]; }
+};
+
+void checkData(const char* where, const Data& data, int min_points, const char* min_reason) {
+  const std::string prefix = std::string(where) + ": ";
+  if (data.points.size() != data.pixels.size())
+    throw Error(prefix + std::to_string(data.points.size()) + " points but " +
+                std::to_string(data.pixels.size()) + " pixels");
+  if (!data.weights.empty() && data.weights.size() != data.points.size())
+    throw Error(prefix + "weights has " + std::to_string(data.weights.size()) + " entries for " +
+                std::to_string(data.points.size()) + " points");
+  if (data.size() < min_points)
+    throw Error(prefix + std::to_string(data.size()) + " points, " + min_reason +
+                " needs at least " + std::to_string(min_points));
+  int positive = 0;
+  for (int i = 0; i < data.size(); ++i) {
+    if (!data.points[i].allFinite())
+      throw Error(prefix + "point " + std::to_string(i) + " is not finite");
+    if (!data.pixels[i].allFinite())
+      throw Error(prefix + "pixel " + std::to_string(i) + " is not finite");
+    const double w = data.weight(i);
+    if (!std::isfinite(w)) throw Error(prefix + "weight " + std::to_string(i) + " is not finite");
+    if (w < 0)
+      throw Error(prefix + "weight " + std::to_string(i) + " is negative (" + str(w) + ")");
+    if (w > 0) ++positive;
+  }
+  if (positive < min_points)
+    throw Error(prefix + "only " + std::to_string(positive) + " points have a positive weight, " +
+                min_reason + " needs at least " + std::to_string(min_points));
+}
+
+void checkImageSize(const char* where, int width, int height) {
+  if (width <= 0 || height <= 0)
+    throw Error(std::string(where) + ": width and height must be positive (" +
+                std::to_string(width) + " x " + std::to_string(height) + ")");
+}
+
+Eigen::Vector2d imageCentre(int width, int height) {
+  return {(width - 1) * 0.5, (height - 1) * 0.5};
+}
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
+Eigen::Matrix3d rotationFromVector(const Eigen::Vector3d& omega) {
+  const double angle = omega.norm();
+  if (angle < 1e-300) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
+}
+
+double rotationAngle(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return Eigen::AngleAxisd(a * b.transpose()).angle();
+}
+
+// Huber's loss of a residual of length e (pixels) and its IRLS weight (Huber 1964).
+double robustCost(double e2, double huber_px) {
+  if (huber_px <= 0 || e2 <= huber_px * huber_px) return e2;
+  return 2 * huber_px * std::sqrt(e2) - huber_px * huber_px;
+}
+double robustWeight(double e2, double huber_px) {
+  if (huber_px <= 0 || e2 <= huber_px * huber_px) return 1.0;
+  return huber_px / std::sqrt(e2);
+}
+
+struct SolverResult {
+  double cost = kInf;  // sum of w * huber(e)
+  int iterations = 0;
+  bool converged = false;
+  double conditioning = 0;
+};
+
+// Levenberg-Marquardt (Marquardt's diagonal damping) with IRLS weights for Huber's loss.
+// Model: numParams(); residual(i, r, J) sets r = predicted - observed pixel of point i and,
+// if J is given, its 2 x n Jacobian, returning false when the point cannot be projected;
+// apply(delta) moves the parameters.
+template <typename Model>
+double totalCost(const Model& model, const Data& data, double huber_px) {
+  double cost = 0;
+  Eigen::Vector2d r;
+  for (int i = 0; i < data.size(); ++i) {
+    const double w = data.weight(i);
+    if (w == 0) continue;
+    if (!model.residual(i, r, nullptr)) return kInf;
+    cost += w * robustCost(r.squaredNorm(), huber_px);
+  }
+  return cost;
+}
+
+template <typename Model>
+void normalEquations(const Model& model, const Data& data, double huber_px, ParamMatrix& H,
+                     ParamVector& g) {
+  const int n = model.numParams();
+  H.setZero(n, n);
+  g.setZero(n);
+  Eigen::Vector2d r;
+  PointJacobian J(2, n);
+  for (int i = 0; i < data.size(); ++i) {
+    const double w = data.weight(i);
+    if (w == 0) continue;
+    if (!model.residual(i, r, &J)) continue;
+    const double wi = w * robustWeight(r.squaredNorm(), huber_px);
+    H.noalias() += wi * J.transpose() * J;
+    g.noalias() += wi * J.transpose() * r;
+  }
+}
+
+double conditioningOf(const ParamMatrix& H) {
+  const int n = static_cast<int>(H.rows());
+  ParamVector d(n);
+  for (int k = 0; k < n; ++k) {
+    if (!(H(k, k) > 0)) return 0;
+    d(k) = 1 / std::sqrt(H(k, k));
+  }
+  const ParamMatrix C = d.asDiagonal() * H * d.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<ParamMatrix> eigen(C, Eigen::EigenvaluesOnly);
+  const double lo = eigen.eigenvalues()(0), hi = eigen.eigenvalues()(n - 1);
+  if (!(hi > 0) || !(lo > 0)) return 0;
+  return std::sqrt(lo / hi);
+}
+
+template <typename Model>
+SolverResult levenbergMarquardt(Model& model, const Data& data, double huber_px,
+                                int max_iterations) {
+  SolverResult result;
+  result.cost = totalCost(model, data, huber_px);
+  const int n = model.numParams();
+  ParamMatrix H(n, n), A(n, n);
+  ParamVector g(n), delta(n);
+  double lambda = 1e-3;
+  if (std::isfinite(result.cost)) {
+    for (int iteration = 0; iteration < max_iterations; ++iteration) {
+      normalEquations(model, data, huber_px, H, g);
+      result.iterations = iteration + 1;
+      if (result.cost <= 1e-24 || g.lpNorm<Eigen::Infinity>() <= 1e-14 * (1 + result.cost)) {
+        result.converged = true;
+        break;
+      }
+      bool accepted = false;
+      double new_cost = kInf;
+      for (int attempt = 0; attempt < 12 && !accepted; ++attempt) {
+        A = H;
+        for (int k = 0; k < n; ++k) A(k, k) += lambda * H(k, k) + 1e-12 * (1 + H(k, k));
+        delta = -A.ldlt().solve(g);
+        if (!delta.allFinite()) {
+          lambda *= 10;
+          continue;
+        }
+        Model trial = model;
+        trial.apply(delta);
+        new_cost = totalCost(trial, data, huber_px);
+        if (new_cost < result.cost) {
+          model = trial;
+          accepted = true;
+          lambda = std::max(lambda * 0.2, 1e-12);
+        } else {
+          lambda *= 10;
+        }
+      }
+      if (!accepted) {  // no step lowers the cost: a (numerical) minimum
+        result.converged = true;
+        break;
+      }
+      const double decrease = result.cost - new_cost;
+      result.cost = new_cost;
+      if (decrease <= 1e-12 * new_cost || delta.norm() <= 1e-12) {
+        result.converged = true;
+        break;
+      }
+    }
+  }
+  normalEquations(model, data, 0.0, H, g);
+  result.conditioning = conditioningOf(H);
+  return result;
+}
+
+template <typename Model>
+double rmsPx(const Model& model, const Data& data) {
+  double sum = 0, weight = 0;
+  Eigen::Vector2d r;
+  for (int i = 0; i < data.size(); ++i) {
+    const double w = data.weight(i);
+    if (w == 0) continue;
+    if (!model.residual(i, r, nullptr)) return kInf;
+    sum += w * r.squaredNorm();
+    weight += w;
+  }
+  return std::sqrt(sum / weight);
+}
+
+// ---------------------------------------------------------------------------------------
+// Scaled orthographic camera: pixel = s * (R X).head<2>() + c.
+
+struct OrthographicModel {
+  const Data* data = nullptr;
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  double log_scale = 0;
+  Eigen::Vector2d offset = Eigen::Vector2d::Zero();
+  bool fixed_rotation = false;
+
+  int numParams() const { return fixed_rotation ? 3 : 6; }
+
+  bool residual(int i, Eigen::Vector2d& r, PointJacobian* J) const {
+    const Eigen::Vector3d p = R * data->points[i];
+    const double s = std::exp(log_scale);
+    r = s * p.head<2>() + offset - data->pixels[i];
+    if (J != nullptr) {
+      int c = 0;
+      if (!fixed_rotation) {
+        // d(exp(w) R X)/dw = -[R X]x; its first two rows, times s.
+        J->leftCols<3>() = -s * skew(p).topRows<2>();
+        c = 3;
+      }
+      J->col(c) = s * p.head<2>();
+      J->middleCols<2>(c + 1).setIdentity();
+    }
+    return true;
+  }
+
+  void apply(const ParamVector& delta) {
+    int c = 0;
+    if (!fixed_rotation) {
+      R = rotationFromVector(delta.head<3>()) * R;
+      c = 3;
+    }
+    log_scale += delta(c);
+    offset += delta.segment<2>(c + 1);
+  }
+};
+
+// Least-squares scale and offset for a given rotation (weighted, closed form). A
+// non-positive scale (the rotation faces the wrong way) falls back to the ratio of spreads.
+void fitScaleAndOffset(const Data& data, OrthographicModel& model) {
+  double weight = 0;
+  Eigen::Vector2d q_mean = Eigen::Vector2d::Zero(), u_mean = Eigen::Vector2d::Zero();
+  for (int i = 0; i < data.size(); ++i) {
+    const double w = data.weight(i);
+    weight += w;
+    q_mean += w * (model.R * data.points[i]).head<2>();
+    u_mean += w * data.pixels[i];
+  }
+  q_mean /= weight;
+  u_mean /= weight;
+  double qq = 0, qu = 0, uu = 0;
+  for (int i = 0; i < data.size(); ++i) {
+    const double w = data.weight(i);
+    const Eigen::Vector2d q = (model.R * data.points[i]).head<2>() - q_mean;
+    const Eigen::Vector2d u = data.pixels[i] - u_mean;
+    qq += w * q.squaredNorm();
+    qu += w * q.dot(u);
+    uu += w * u.squaredNorm();
+  }
+  double s = qq > 0 ? qu / qq : 0;
+  if (!(s > 0)) s = qq > 0 && uu > 0 ? std::sqrt(uu / qq) : 1.0;
+  model.log_scale = std::log(s);
+  model.offset = u_mean - s * q_mean;
+}
+
+// The affine camera u = A X + b by weighted least squares and its nearest scaled rotation
+// (rows of A orthonormalised by SVD). Only when the points span 3D well.
+bool affineStart(const Data& data, Eigen::Matrix3d& R) {
+  double weight = 0;
+  Eigen::Vector3d x_mean = Eigen::Vector3d::Zero();
+  Eigen::Vector2d u_mean = Eigen::Vector2d::Zero();
+  for (int i = 0; i < data.size(); ++i) {
+    weight += data.weight(i);
+    x_mean += data.weight(i) * data.points[i];
+    u_mean += data.weight(i) * data.pixels[i];
+  }
+  x_mean /= weight;
+  u_mean /= weight;
+  Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+  Eigen::Matrix<double, 2, 3> C = Eigen::Matrix<double, 2, 3>::Zero();
+  for (int i = 0; i < data.size(); ++i) {
+    const Eigen::Vector3d x = data.points[i] - x_mean;
+    S += data.weight(i) * x * x.transpose();
+    C += data.weight(i) * (data.pixels[i] - u_mean) * x.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(S);
+  if (!(eigen.eigenvalues()(0) > 1e-4 * eigen.eigenvalues()(2))) return false;
+  const Eigen::Matrix<double, 2, 3> A = C * S.inverse();
+  Eigen::JacobiSVD<Eigen::Matrix<double, 2, 3>> svd(A, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Matrix<double, 2, 3> rows = svd.matrixU() * svd.matrixV().leftCols<2>().transpose();
+  R.row(0) = rows.row(0);
+  R.row(1) = rows.row(1);
+  R.row(2) = rows.row(0).cross(rows.row(1));
+  return R.allFinite();
+}
+
+// A camera looking horizontally (perpendicular to `up`) with `up` mapped to image up: for
+// up = +y it looks along -z, at a person facing +z.
+Eigen::Matrix3d uprightBase(const Eigen::Vector3d& up) {
+  Eigen::Vector3d forward = -Eigen::Vector3d::UnitZ();
+  forward -= forward.dot(up) * up;
+  if (forward.norm() < 1e-6) {
+    forward = Eigen::Vector3d::UnitX() - up.x() * up;
+  }
+  forward.normalize();
+  Eigen::Matrix3d R;
+  R.row(1) = -up.transpose();
+  R.row(2) = forward.transpose();
+  R.row(0) = R.row(1).cross(R.row(2));
+  return R;
+}
+
+struct OrthographicSolution {
+  OrthographicModel model;
+  SolverResult solver;
+};
+
+bool isUpright(const Eigen::Matrix3d& R, const Eigen::Vector3d& up) { return (R * up).y() < 0; }
+
+ImageCamera toOrthographicCamera(const OrthographicModel& model, const Data& data, int width,
+                                 int height) {
+  ImageCamera camera =
+      ImageCamera::orthographic(width, height, model.R, std::exp(model.log_scale), model.offset);
+  double nearest = kInf;
+  for (int i = 0; i < data.size(); ++i) nearest = std::min(nearest, (model.R * data.points[i]).z());
+  camera.cam_from_world.translation() = Eigen::Vector3d(0, 0, -nearest);
+  return camera;
+}
+
+// ---------------------------------------------------------------------------------------
+// Perspective camera: pixel = dehomogenise(K (R X + t)).
+
+struct PerspectiveModel {
+  const Data* data = nullptr;
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  double fx = 1, fy = 1, skew_px = 0, cx = 0, cy = 0;
+  // Which intrinsics are free (known_K: none).
+  bool free_focal = true, square = true, free_skew = false, free_principal = false;
+
+  int numParams() const {
+    int n = 6;
+    if (free_focal) n += square ? 1 : 2;
+    if (free_skew) n += 1;
+    if (free_principal) n += 2;
+    return n;
+  }
+
+  bool residual(int i, Eigen::Vector2d& r, PointJacobian* J) const {
+    const Eigen::Vector3d rx = R * data->points[i];
+    const Eigen::Vector3d p = rx + t;
+    if (!(p.z() > 1e-9)) return false;  // behind the camera
+    const double iz = 1 / p.z();
+    const double x = p.x() * iz, y = p.y() * iz;
+    r << fx * x + skew_px * y + cx - data->pixels[i].x(), fy * y + cy - data->pixels[i].y();
+    if (J != nullptr) {
+      Eigen::Matrix<double, 2, 3> du_dp;
+      du_dp << fx * iz, skew_px * iz, -(fx * x + skew_px * y) * iz, 0, fy * iz, -fy * y * iz;
+      J->leftCols<3>() = -du_dp * skew(rx);
+      J->middleCols<3>(3) = du_dp;
+      int c = 6;
+      if (free_focal) {  // log-focal parameters: d/d log f = f d/df
+        if (square) {
+          J->col(c++) << fx * x, fy * y;
+        } else {
+          J->col(c++) << fx * x, 0;
+          J->col(c++) << 0, fy * y;
+        }
+      }
+      if (free_skew) J->col(c++) << y, 0;
+      if (free_principal) {
+        J->col(c++) << 1, 0;
+        J->col(c++) << 0, 1;
+      }
+    }
+    return true;
+  }
+
+  void apply(const ParamVector& delta) {
+    const Eigen::Matrix3d dR = rotationFromVector(delta.head<3>());
+    R = dR * R;
+    t += delta.segment<3>(3);
+    int c = 6;
+    if (free_focal) {
+      if (square) {
+        fx *= std::exp(delta(c));
+        fy *= std::exp(delta(c++));
+      } else {
+        fx *= std::exp(delta(c++));
+        fy *= std::exp(delta(c++));
+      }
+    }
+    if (free_skew) skew_px += delta(c++);
+    if (free_principal) {
+      cx += delta(c++);
+      cy += delta(c++);
+    }
+  }
+
+  Eigen::Matrix3d K() const {
+    Eigen::Matrix3d k;
+    k << fx, skew_px, cx, 0, fy, cy, 0, 0, 1;
+    return k;
+  }
+};
+
+void checkIntrinsics(const char* where, const Eigen::Matrix3d& K) {
+  if (!K.allFinite()) throw Error(std::string(where) + " is not finite");
+  if (K(1, 0) != 0 || K(2, 0) != 0 || K(2, 1) != 0 || K(2, 2) != 1)
+    throw Error(std::string(where) + " must be upper triangular with K(2,2) = 1");
+  if (!(K(0, 0) > 0) || !(K(1, 1) > 0))
+    throw Error(std::string(where) + " must have positive focal lengths");
+}
+
+CameraFit refine(const ImageCamera& initial, const Data& data,
+                 const PerspectiveFitOptions& options) {
+  PerspectiveModel model;
+  model.data = &data;
+  model.R = initial.cam_from_world.linear();
+  model.t = initial.cam_from_world.translation();
+  Eigen::Matrix3d K = initial.K;
+  if (options.known_K) {
+    K = *options.known_K;
+    model.free_focal = false;
+  } else {
+    if (options.zero_skew) K(0, 1) = 0;
+    if (options.square_pixels) K(0, 0) = K(1, 1) = std::sqrt(K(0, 0) * K(1, 1));
+    if (options.principal_at_center)
+      K.block<2, 1>(0, 2) = imageCentre(initial.width, initial.height);
+    model.square = options.square_pixels;
+    model.free_skew = !options.zero_skew;
+    model.free_principal = !options.principal_at_center;
+  }
+  model.fx = K(0, 0);
+  model.fy = K(1, 1);
+  model.skew_px = K(0, 1);
+  model.cx = K(0, 2);
+  model.cy = K(1, 2);
+
+  CameraFit fit;
+  const SolverResult solver =
+      levenbergMarquardt(model, data, options.huber_px, options.max_iterations);
+  PinholeCamera pinhole;
+  pinhole.width = initial.width;
+  pinhole.height = initial.height;
+  pinhole.K = model.K();
+  pinhole.cam_from_world.linear() = model.R;
+  pinhole.cam_from_world.translation() = model.t;
+  fit.camera = ImageCamera::perspective(pinhole);
+  fit.rms_px = rmsPx(model, data);
+  fit.iterations = solver.iterations;
+  fit.converged = solver.converged && std::isfinite(solver.cost);
+  fit.conditioning = solver.conditioning;
+  return fit;
+}
+
+// Appends row `a` to the upper triangular R of a QR factorisation by Givens rotations, so
+// the DLT's singular values come from the design matrix itself (not A^T A, whose condition
+// is squared) without storing it.
+void appendRow(Eigen::Matrix<double, 12, 12>& R, Eigen::Matrix<double, 1, 12> a) {
+  for (int k = 0; k < 12; ++k) {
+    if (a(k) == 0) continue;
+    const double r = std::hypot(R(k, k), a(k));
+    const double c = R(k, k) / r, s = a(k) / r;
+    for (int j = k; j < 12; ++j) {
+      const double rk = R(k, j), ak = a(j);
+      R(k, j) = c * rk + s * ak;
+      a(j) = -s * rk + c * ak;
+    }
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------
+
+void OrthographicFitOptions::Check() const {
+  if (!up_in_world.allFinite() || up_in_world.norm() < 1e-9)
+    throw Error("OrthographicFitOptions::up_in_world must be finite and nonzero");
+  if (fixed_cam_from_world_rotation) {
+    const Eigen::Matrix3d& R = *fixed_cam_from_world_rotation;
+    if (!R.allFinite() || (R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-6 ||
+        R.determinant() < 0)
+      throw Error("OrthographicFitOptions::fixed_cam_from_world_rotation is not a rotation");
+  }
+  if (!(huber_px >= 0) || !std::isfinite(huber_px))
+    throw Error("OrthographicFitOptions::huber_px must be finite and >= 0 (" + str(huber_px) + ")");
+  if (max_iterations < 1)
+    throw Error("OrthographicFitOptions::max_iterations must be >= 1 (" +
+                std::to_string(max_iterations) + ")");
+  if (!(ambiguity_rms_px >= 0) || !std::isfinite(ambiguity_rms_px))
+    throw Error("OrthographicFitOptions::ambiguity_rms_px must be finite and >= 0 (" +
+                str(ambiguity_rms_px) + ")");
+  if (!(ambiguity_ratio >= 1) || !std::isfinite(ambiguity_ratio))
+    throw Error("OrthographicFitOptions::ambiguity_ratio must be finite and >= 1 (" +
+                str(ambiguity_ratio) + ")");
+}
+
+CameraFit fitOrthographicCamera(const std::vector<Eigen::Vector3d>& points_in_world,
+                                const std::vector<Eigen::Vector2d>& pixels,
+                                const std::vector<double>& weights, int width, int height,
+                                const OrthographicFitOptions& options) {
+  const char* where = "fitOrthographicCamera";
+  options.Check();
+  checkImageSize(where, width, height);
+  const Data data{points_in_world, pixels, weights};
+  checkData(where, data, 3, "a scaled orthographic camera");
+  const Eigen::Vector3d up = options.up_in_world.normalized();
+
+  OrthographicModel start;
+  start.data = &data;
+  const auto solveFrom = [&](const Eigen::Matrix3d& R) {
+    OrthographicSolution solution{start, {}};
+    solution.model.R = R;
+    fitScaleAndOffset(data, solution.model);
+    solution.solver =
+        levenbergMarquardt(solution.model, data, options.huber_px, options.max_iterations);
+    return solution;
+  };
+
+  CameraFit fit;
+  if (options.fixed_cam_from_world_rotation) {
+    start.fixed_rotation = true;
+    const OrthographicSolution solution = solveFrom(*options.fixed_cam_from_world_rotation);
+    fit.camera = toOrthographicCamera(solution.model, data, width, height);
+    fit.rms_px = rmsPx(solution.model, data);
+    fit.iterations = solution.solver.iterations;
+    fit.converged = solution.solver.converged;
+    fit.conditioning = solution.solver.conditioning;
+    return fit;
+  }
+
+  // The best local optimum over the starts (upright ones first under the up prior).
+  OrthographicSolution best;
+  bool best_upright = false;
+  const auto consider = [&](const OrthographicSolution& solution) {
+    const bool upright = !options.up_prior || isUpright(solution.model.R, up);
+    if ((upright && !best_upright) ||
+        (upright == best_upright && solution.solver.cost < best.solver.cost)) {
+      best = solution;
+      best_upright = upright;
+    }
+  };
+  Eigen::Matrix3d affine;
+  if (affineStart(data, affine)) consider(solveFrom(affine));
+  const Eigen::Matrix3d base = uprightBase(up);
+  const Eigen::Matrix3d upside_down = Eigen::Vector3d(-1, -1, 1).asDiagonal();
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Matrix3d R = base * Eigen::AngleAxisd(k * M_PI / 4, up).toRotationMatrix();
+    consider(solveFrom(R));
+    if (!options.up_prior) consider(solveFrom(upside_down * R));
+  }
+
+  // The depth mirror D R D (D = diag(1, 1, -1)) images a planar set exactly like R: the
+  // ambiguity of orthographic projection (the body turned one way or the other).
+  const Eigen::Matrix3d D = Eigen::Vector3d(1, 1, -1).asDiagonal();
+  OrthographicSolution mirror = solveFrom(D * best.model.R * D);
+  if (mirror.solver.cost < best.solver.cost &&
+      (!options.up_prior || isUpright(mirror.model.R, up) || !best_upright)) {
+    std::swap(best, mirror);
+  }
+  fit.camera = toOrthographicCamera(best.model, data, width, height);
+  fit.rms_px = rmsPx(best.model, data);
+  fit.iterations = best.solver.iterations;
+  fit.converged = best.solver.converged;
+  fit.conditioning = best.solver.conditioning;
+
+  const double mirror_rms = rmsPx(mirror.model, data);
+  const bool distinct = rotationAngle(mirror.model.R, best.model.R) > 1e-2;  // > 0.6 degrees
+  const bool mirror_allowed = !options.up_prior || isUpright(mirror.model.R, up) || !best_upright;
+  const double tolerance =
+      std::max(options.ambiguity_rms_px, (options.ambiguity_ratio - 1) * fit.rms_px);
+  if (distinct && mirror_allowed && mirror_rms - fit.rms_px < tolerance) {
+    fit.ambiguous = true;
+    fit.mirror_camera = toOrthographicCamera(mirror.model, data, width, height);
+    fit.mirror_rms_px = mirror_rms;
+  }
+  return fit;
+}
+
+ImageCamera perspectiveFromOrthographic(const ImageCamera& orthographic,
+                                        const Eigen::Vector3d& centroid_in_world, double focal_px) {
+  if (orthographic.isPerspective())
+    throw Error("perspectiveFromOrthographic: the camera is already perspective");
+  if (!(orthographic.scale_px_per_m > 0) || !std::isfinite(orthographic.scale_px_per_m))
+    throw Error("perspectiveFromOrthographic: scale_px_per_m must be positive (" +
+                str(orthographic.scale_px_per_m) + ")");
+  if (!(focal_px > 0) || !std::isfinite(focal_px))
+    throw Error("perspectiveFromOrthographic: focal_px must be positive (" + str(focal_px) + ")");
+  if (!centroid_in_world.allFinite())
+    throw Error("perspectiveFromOrthographic: the centroid is not finite");
+  checkImageSize("perspectiveFromOrthographic", orthographic.width, orthographic.height);
+  // The centroid at depth D = f / s images at scale f / D = s; placed off the optical axis
+  // so that it lands on the same pixel as orthographically.
+  const double distance = focal_px / orthographic.scale_px_per_m;
+  const Eigen::Vector2d centre = imageCentre(orthographic.width, orthographic.height);
+  const Eigen::Vector2d pixel = orthographic.project(centroid_in_world);
+  const Eigen::Vector3d centroid_in_cam((pixel.x() - centre.x()) / focal_px * distance,
+                                        (pixel.y() - centre.y()) / focal_px * distance, distance);
+  PinholeCamera pinhole =
+      PinholeCamera::fromFocal(orthographic.width, orthographic.height, focal_px);
+  const Eigen::Matrix3d R = orthographic.cam_from_world.linear();
+  pinhole.cam_from_world.linear() = R;
+  pinhole.cam_from_world.translation() = centroid_in_cam - R * centroid_in_world;
+  return ImageCamera::perspective(pinhole);
+}
+
+void PerspectiveFitOptions::Check() const {
+  if (known_K) checkIntrinsics("PerspectiveFitOptions::known_K", *known_K);
+  if (!(huber_px >= 0) || !std::isfinite(huber_px))
+    throw Error("PerspectiveFitOptions::huber_px must be finite and >= 0 (" + str(huber_px) + ")");
+  if (max_iterations < 1)
+    throw Error("PerspectiveFitOptions::max_iterations must be >= 1 (" +
+                std::to_string(max_iterations) + ")");
+  if (!(degenerate_singular_ratio > 0 && degenerate_singular_ratio < 1))
+    throw Error("PerspectiveFitOptions::degenerate_singular_ratio must be in (0, 1) (" +
+                str(degenerate_singular_ratio) + ")");
+}
+
+Eigen::Matrix<double, 3, 4> solveDlt(const std::vector<Eigen::Vector3d>& points_in_world,
+                                     const std::vector<Eigen::Vector2d>& pixels,
+                                     const std::vector<double>& weights,
+                                     double degenerate_singular_ratio) {
+  const char* where = "solveDlt";
+  if (!(degenerate_singular_ratio > 0 && degenerate_singular_ratio < 1))
+    throw Error("solveDlt: degenerate_singular_ratio must be in (0, 1) (" +
+                str(degenerate_singular_ratio) + ")");
+  const Data data{points_in_world, pixels, weights};
+  checkData(where, data, 6, "the DLT");
+
+  // Hartley normalisation: centroids at the origin, mean distances sqrt(2) and sqrt(3).
+  double weight = 0;
+  Eigen::Vector3d x_mean = Eigen::Vector3d::Zero();
+  Eigen::Vector2d u_mean = Eigen::Vector2d::Zero();
+  for (int i = 0; i < data.size(); ++i) {
+    weight += data.weight(i);
+    x_mean += data.weight(i) * data.points[i];
+    u_mean += data.weight(i) * data.pixels[i];
+  }
+  x_mean /= weight;
+  u_mean /= weight;
+  double x_spread = 0, u_spread = 0;
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (int i = 0; i < data.size(); ++i) {
+    const Eigen::Vector3d x = data.points[i] - x_mean;
+    x_spread += data.weight(i) * x.norm();
+    u_spread += data.weight(i) * (data.pixels[i] - u_mean).norm();
+    scatter += data.weight(i) * x * x.transpose();
+  }
+  if (!(x_spread > 0)) throw Error("solveDlt: the points all coincide");
+  if (!(u_spread > 0)) throw Error("solveDlt: the pixels all coincide");
+  const double x_scale = std::sqrt(3.0) * weight / x_spread;
+  const double u_scale = std::sqrt(2.0) * weight / u_spread;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> shape(scatter, Eigen::EigenvaluesOnly);
+  if (shape.eigenvalues()(1) <= 1e-12 * shape.eigenvalues()(2))
+    throw Error("solveDlt: the points are collinear");
+  if (shape.eigenvalues()(0) <= 1e-12 * shape.eigenvalues()(2))
+    throw Error("solveDlt: the points are coplanar");
+
+  // Eq. 11: x cross P X = 0 gives two independent rows per point.
+  Eigen::Matrix<double, 12, 12> R = Eigen::Matrix<double, 12, 12>::Zero();
+  Eigen::Matrix<double, 1, 12> row;
+  for (int i = 0; i < data.size(); ++i) {
+    const double w = std::sqrt(data.weight(i));
+    if (w == 0) continue;
+    const Eigen::Vector4d X = ((data.points[i] - x_mean) * x_scale).homogeneous();
+    const Eigen::Vector2d u = (data.pixels[i] - u_mean) * u_scale;
+    row << Eigen::RowVector4d::Zero(), -w * X.transpose(), w * u.y() * X.transpose();
+    appendRow(R, row);
+    row << w * X.transpose(), Eigen::RowVector4d::Zero(), -w * u.x() * X.transpose();
+    appendRow(R, row);
+  }
+  Eigen::JacobiSVD<Eigen::Matrix<double, 12, 12>> svd(R, Eigen::ComputeFullV);
+  const auto& sigma = svd.singularValues();  // descending
+  if (!(sigma(10) > degenerate_singular_ratio * sigma(0)))
+    throw Error("solveDlt: the correspondences are degenerate (second smallest singular value " +
+                str(sigma(10) / sigma(0)) + " of the largest; coplanar or repeated points?)");
+  const Eigen::Matrix<double, 12, 1> p = svd.matrixV().col(11);
+  Eigen::Matrix<double, 3, 4> P_normalised;
+  P_normalised << p.segment<4>(0).transpose(), p.segment<4>(4).transpose(),
+      p.segment<4>(8).transpose();
+
+  // Undo the normalisation: P = T^-1 P_normalised U.
+  Eigen::Matrix3d T_inverse = Eigen::Matrix3d::Identity();
+  T_inverse.topLeftCorner<2, 2>() /= u_scale;
+  T_inverse.topRightCorner<2, 1>() = u_mean;
+  Eigen::Matrix4d U = Eigen::Matrix4d::Identity() * x_scale;
+  U(3, 3) = 1;
+  U.topRightCorner<3, 1>() = -x_scale * x_mean;
+  Eigen::Matrix<double, 3, 4> P = T_inverse * P_normalised * U;
+  return P / P.norm();
+}
+
+void decomposeProjection(const Eigen::Matrix<double, 3, 4>& P, Eigen::Matrix3d& K,
+                         Eigen::Isometry3d& cam_from_world) {
+  if (!P.allFinite()) throw Error("decomposeProjection: P is not finite");
+  Eigen::Matrix3d M = P.leftCols<3>();
+  Eigen::Vector3d p4 = P.col(3);
+  const double det = M.determinant();
+  const double norm = M.norm();
+  if (!(std::abs(det) > 1e-12 * norm * norm * norm))
+    throw Error("decomposeProjection: the left 3x3 block of P is singular");
+  // det M = lambda^3 det K det R with det K > 0, det R = 1: lambda > 0 iff det M > 0.
+  if (det < 0) {
+    M = -M;
+    p4 = -p4;
+  }
+  // RQ from QR: with J the exchange matrix, (J M)^T = Q U gives M = (J U^T J) (J Q^T).
+  Eigen::Matrix3d J = Eigen::Matrix3d::Zero();
+  J(0, 2) = J(1, 1) = J(2, 0) = 1;
+  const Eigen::HouseholderQR<Eigen::Matrix3d> qr((J * M).transpose());
+  const Eigen::Matrix3d Q = qr.householderQ();
+  const Eigen::Matrix3d Upper = qr.matrixQR().triangularView<Eigen::Upper>();
+  Eigen::Matrix3d Kraw = J * Upper.transpose() * J;
+  Eigen::Matrix3d R = J * Q.transpose();
+  // Positive diagonal: K D, D R with D = diag(sign K_ii).
+  const Eigen::Vector3d signs(Kraw(0, 0) < 0 ? -1 : 1, Kraw(1, 1) < 0 ? -1 : 1,
+                              Kraw(2, 2) < 0 ? -1 : 1);
+  Kraw = Kraw * signs.asDiagonal();
+  R = signs.asDiagonal() * R;
+  const Eigen::Vector3d t = Kraw.triangularView<Eigen::Upper>().solve(p4);
+  K = Kraw / Kraw(2, 2);
+  K(1, 0) = K(2, 0) = K(2, 1) = 0;
+  K(2, 2) = 1;
+  cam_from_world.setIdentity();
+  cam_from_world.linear() = R;
+  cam_from_world.translation() = t;
+}
+
+CameraFit fitPerspectiveCamera(const std::vector<Eigen::Vector3d>& points_in_world,
+                               const std::vector<Eigen::Vector2d>& pixels,
+                               const std::vector<double>& weights, int width, int height,
+                               const PerspectiveFitOptions& options) {
+  options.Check();
+  checkImageSize("fitPerspectiveCamera", width, height);
+  Eigen::Matrix<double, 3, 4> P;
+  try {
+    P = solveDlt(points_in_world, pixels, weights, options.degenerate_singular_ratio);
+  } catch (const Error& e) {
+    throw Error(std::string("fitPerspectiveCamera: ") + e.what());
+  }
+  PinholeCamera pinhole;
+  pinhole.width = width;
+  pinhole.height = height;
+  decomposeProjection(P, pinhole.K, pinhole.cam_from_world);
+  const Data data{points_in_world, pixels, weights};
+  return refine(ImageCamera::perspective(pinhole), data, options);
+}
+
+CameraFit refinePerspectiveCamera(const ImageCamera& initial,
+                                  const std::vector<Eigen::Vector3d>& points_in_world,
+                                  const std::vector<Eigen::Vector2d>& pixels,
+                                  const std::vector<double>& weights,
+                                  const PerspectiveFitOptions& options) {
+  const char* where = "refinePerspectiveCamera";
+  options.Check();
+  if (!initial.isPerspective())
+    throw Error("refinePerspectiveCamera: the initial camera is orthographic");
+  checkImageSize(where, initial.width, initial.height);
+  checkIntrinsics("refinePerspectiveCamera: the initial K", initial.K);
+  if (!initial.cam_from_world.matrix().allFinite())
+    throw Error("refinePerspectiveCamera: the initial cam_from_world is not finite");
+  const Data data{points_in_world, pixels, weights};
+  int parameters = 6;
+  if (!options.known_K) {
+    parameters += options.square_pixels ? 1 : 2;
+    if (!options.zero_skew) parameters += 1;
+    if (!options.principal_at_center) parameters += 2;
+  }
+  checkData(where, data, (parameters + 1) / 2, "the refinement");
+  return refine(initial, data, options);
+}
+
+}  // namespace embody
