@@ -711,6 +711,7 @@ ShapeCoefficients BilinearModel::meanShape() const {
 
 const BilinearOptions& BilinearModel::options() const { return impl_->options; }
 const Triangles& BilinearModel::triangles() const { return impl_->triangles; }
+const Eigen::VectorXd& BilinearModel::shapeVariances() const { return impl_->shape_variances; }
 int BilinearModel::vertexCount() const { return static_cast<int>(impl_->template_vertices.rows()); }
 int BilinearModel::triangleCount() const { return impl_->F(); }
 const Vertices& BilinearModel::templateVertices() const { return impl_->template_vertices; }

@@ -226,6 +226,8 @@ class BilinearModel {
   // Explained variance of the shape and pose bases (fractions, cumulative at the count;
   // the pose's over all parts, about the rest-pose centre).
   double shapeExplainedVariance() const;
+  // The training subjects' variance of each shape coefficient (Ks; the shape prior's).
+  const Eigen::VectorXd& shapeVariances() const;
   double poseExplainedVariance() const;
 
   // Body measurements from the shape coefficients: an affine ridge regressor

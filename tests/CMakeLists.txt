@@ -64,6 +64,12 @@ embody_add_test(model_evaluation SOURCES synth/model_evaluation_test.cc
   LABELS "synth;slow")
 target_compile_definitions(embody_model_evaluation_tests PRIVATE
   EMBODY_BASELINE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/baselines")
+# The image fit on bodies of the default model, rendered by synth's camera (an
+# independent rasteriser): tracker + synth, skipped without the default model.
+embody_add_test(fit SOURCES fit/image_fit_test.cc
+  DEPS embody_tracker embody_synth embody_test_support
+  LABELS "tracker;slow")
+
 # Scheduling for parallel runs (scripts/test.sh): the slow programs first, so that they
 # share the cores from the start (relative minutes of a release run).
 set_tests_properties(synth model_training model_evaluation PROPERTIES COST 5)

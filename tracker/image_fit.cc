@@ -1,0 +1,356 @@
+#include "tracker/image_fit.h"
+
+#include <chrono>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+
+namespace embody {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double secondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+double meanDisplacement(const Vertices& a, const Vertices& b) {
+  return a.rows() ? (a - b).rowwise().norm().mean() : 0.0;
+}
+
+// One image's state through the fit.
+struct ImageState {
+  const FitImage* input = nullptr;
+  std::string name;  // for messages
+  Silhouette silhouette;
+  SilhouetteMatcher matcher;
+  ModelSilhouette model_silhouette;
+  std::vector<SilhouetteCorrespondence> pairs;
+  std::vector<ImageMarker> markers;  // those the model can place
+  std::vector<BodyPoint> points;     // their body points
+  FittedImage out;
+  Vertices deformed;
+  Vertices body, body_previous;  // the posed body in its own frame (no global motion)
+};
+
+}  // namespace
+
+Eigen::Vector3d BodyPoint::evaluate(const Vertices& mesh) const {
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < vertices.size(); ++i) p += weights[i] * mesh.row(vertices[i]).transpose();
+  return p;
+}
+
+BodyPoint bodyPoint(const BilinearModel& model, Marker marker) {
+  const ModelMarkers& anchors = model.markers();
+  int vertex = -1;
+  switch (marker) {
+    case Marker::kHeadTop:
+      vertex = anchors.head_top;
+      break;
+    case Marker::kLeftHand:
+      vertex = anchors.left_hand;
+      break;
+    case Marker::kRightHand:
+      vertex = anchors.right_hand;
+      break;
+    case Marker::kLeftFoot:
+      vertex = anchors.left_foot;
+      break;
+    case Marker::kRightFoot:
+      vertex = anchors.right_foot;
+      break;
+    case Marker::kPelvis:
+      vertex = anchors.pelvis;
+      break;
+    default:
+      break;
+  }
+  BodyPoint point;
+  if (vertex >= 0) {
+    point.vertices = {vertex};
+    point.weights = {1.0};
+  }
+  return point;
+}
+
+void ImageFitOptions::Check() const {
+  auto require = [](bool ok, const char* what) {
+    if (!ok) throw Error(std::string("ImageFitOptions: ") + what);
+  };
+  require(max_iterations >= 1, "max_iterations must be >= 1");
+  require(orthographic_iterations >= 0, "orthographic_iterations must be >= 0");
+  require(start_focal_35mm > 0 && std::isfinite(start_focal_35mm), "start_focal_35mm must be > 0");
+  require(convergence_m > 0 && std::isfinite(convergence_m), "convergence_m must be > 0");
+  require(marker_weight > 0 && std::isfinite(marker_weight), "marker_weight must be > 0");
+  require(silhouette_weight >= 0 && std::isfinite(silhouette_weight),
+          "silhouette_weight must be >= 0");
+  require(shape_prior_weight >= 0 && std::isfinite(shape_prior_weight),
+          "shape_prior_weight must be >= 0");
+  laplace.Check();
+  correspondences.Check();
+  model_silhouette.Check();
+  silhouette.Check();
+  perspective.Check();
+}
+
+struct ImageFitter::Impl {
+  explicit Impl(const BilinearModel& m) : model(m), laplace(m.vertexCount(), m.triangles()) {}
+
+  const BilinearModel& model;
+  BilinearModel::Workspace workspace;
+  LaplaceDeformation laplace;
+  LaplaceConstraints constraints;
+  ShapeEvidence evidence;
+  std::vector<Eigen::Vector3d> points_3d;
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<double> weights;
+  Vertices mean_body;
+
+  void prepareImage(ImageState& s, const FitImage& image, int index, const ImageFitOptions& o);
+  void startOrthographic(ImageState& s, const ImageFitOptions& o);
+  void addConstraints(ImageState& s, const ImageFitOptions& o);
+  void updateCamera(ImageState& s, bool to_perspective, const ImageFitOptions& o);
+  void measure(ImageState& s, const ImageFitOptions& o, double& marker_sq, int& marker_n,
+               double& silhouette_sq, int& silhouette_n);
+};
+
+void ImageFitter::Impl::prepareImage(ImageState& s, const FitImage& image, int index,
+                                     const ImageFitOptions& o) {
+  s.input = &image;
+  s.name = "image " + std::to_string(index) +
+           (image.image_file.empty() ? "" : " (" + image.image_file.string() + ")");
+  checkFitImage(image, s.name);
+  if (image.mask.empty()) throw Error(s.name + ": no mask (segment the image first)");
+  const SilhouetteStatus status = extractSilhouette(image.mask, o.silhouette, s.silhouette);
+  if (status != SilhouetteStatus::kOk) {
+    throw Error(s.name + ": the mask gives no usable silhouette (" + toString(status) + ")");
+  }
+  for (const ImageMarker& m : image.markers) {
+    BodyPoint point = bodyPoint(model, m.marker);
+    if (point.empty()) {
+      s.out.ignored_markers.push_back(m.marker);
+      continue;
+    }
+    s.markers.push_back(m);
+    s.points.push_back(std::move(point));
+  }
+  if (s.markers.size() < 3) {
+    throw Error(s.name + ": " + std::to_string(s.markers.size()) +
+                " markers the model can place; the fit needs at least 3 (head_top, left_hand, "
+                "right_hand, left_foot, right_foot, pelvis)");
+  }
+}
+
+// Sec. 3: the mean body, rigidly rotated, scaled and translated to fit the markers under
+// an orthographic camera. A nearly planar marker set leaves front and back ambiguous:
+// the one whose footprint overlaps the silhouette better wins.
+void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& o) {
+  const cv::Size size = s.input->image.size();
+  points_3d.clear();
+  pixels.clear();
+  weights.clear();
+  for (size_t i = 0; i < s.markers.size(); ++i) {
+    points_3d.push_back(s.points[i].evaluate(mean_body));
+    pixels.push_back(s.markers[i].pixel);
+    weights.push_back(s.markers[i].confidence);
+  }
+  const CameraFit fit = fitOrthographicCamera(points_3d, pixels, weights, size.width, size.height);
+  s.out.camera = fit.camera;
+  if (fit.ambiguous) {
+    s.model_silhouette.compute(mean_body, model.triangles(), fit.camera, o.model_silhouette);
+    const double iou =
+        silhouetteIoU(s.model_silhouette.mask(), s.input->mask, s.input->valid_region);
+    s.model_silhouette.compute(mean_body, model.triangles(), fit.mirror_camera, o.model_silhouette);
+    const double mirror_iou =
+        silhouetteIoU(s.model_silhouette.mask(), s.input->mask, s.input->valid_region);
+    if (mirror_iou > iou) s.out.camera = fit.mirror_camera;
+  }
+  s.out.y = model.restPose();
+  s.out.world_from_body = Eigen::Isometry3d::Identity();
+  s.out.mesh = mean_body;
+  s.matcher.setImage(s.silhouette, s.out.camera, s.input->valid_region, o.correspondences);
+}
+
+// Eq. 7 for the markers, Eq. 8 for the silhouette pairs of the current mesh.
+void ImageFitter::Impl::addConstraints(ImageState& s, const ImageFitOptions& o) {
+  constraints.clear();
+  double marker_total = 0;
+  for (size_t i = 0; i < s.markers.size(); ++i) {
+    const double w = o.marker_weight * s.markers[i].confidence;
+    constraints.addRay(s.points[i].vertices, s.points[i].weights,
+                       s.out.camera.ray(s.markers[i].pixel), w);
+    marker_total += w;
+  }
+  if (!o.use_silhouette || s.pairs.empty()) return;
+  double pair_total = 0;
+  for (const SilhouetteCorrespondence& pair : s.pairs) pair_total += pair.weight;
+  const double scale = pair_total > 0 ? o.silhouette_weight * marker_total / pair_total : 0.0;
+  for (const SilhouetteCorrespondence& pair : s.pairs) {
+    const SilhouettePlane plane =
+        silhouettePlane(s.out.camera, pair, s.out.mesh.row(pair.vertex).transpose());
+    constraints.addPlane(pair.vertex, plane.point, plane.normal, scale * pair.weight);
+  }
+}
+
+// Sec. 3.1: the synthesised body as a virtual calibration object. Its outline vertices'
+// ICP pairs and the markers' body points give the 2D-3D correspondences.
+void ImageFitter::Impl::updateCamera(ImageState& s, bool to_perspective, const ImageFitOptions& o) {
+  points_3d.clear();
+  pixels.clear();
+  weights.clear();
+  const double marker_weight =
+      s.pairs.empty() ? 1.0 : static_cast<double>(s.pairs.size()) / s.markers.size();
+  for (size_t i = 0; i < s.markers.size(); ++i) {
+    points_3d.push_back(s.points[i].evaluate(s.out.mesh));
+    pixels.push_back(s.markers[i].pixel);
+    weights.push_back(marker_weight * s.markers[i].confidence);
+  }
+  for (const SilhouetteCorrespondence& pair : s.pairs) {
+    points_3d.push_back(s.out.mesh.row(pair.vertex).transpose());
+    pixels.push_back(pair.image_px);
+    weights.push_back(pair.weight);
+  }
+  PerspectiveFitOptions options = o.perspective;
+  if (s.input->K) options.known_K = *s.input->K;
+  ImageCamera start = s.out.camera;
+  if (!start.isPerspective()) {
+    if (!to_perspective) return;  // orthographic iterations keep the starting camera
+    const Eigen::Vector3d centroid = s.out.mesh.colwise().mean().transpose();
+    start = perspectiveFromOrthographic(start, centroid,
+                                        focalPxFrom35mm(o.start_focal_35mm, s.input->image.cols));
+  }
+  CameraFit fit;
+  bool done = false;
+  if (o.camera_method == CameraMethod::kDlt && points_3d.size() >= 6) {
+    try {
+      fit = fitPerspectiveCamera(points_3d, pixels, weights, start.width, start.height, options);
+      done = true;
+    } catch (const Error&) {  // degenerate correspondences: refine instead
+    }
+  }
+  if (!done) fit = refinePerspectiveCamera(start, points_3d, pixels, weights, options);
+  s.out.camera = fit.camera;
+  s.out.camera_rms_px = fit.rms_px;
+}
+
+void ImageFitter::Impl::measure(ImageState& s, const ImageFitOptions& o, double& marker_sq,
+                                int& marker_n, double& silhouette_sq, int& silhouette_n) {
+  s.model_silhouette.compute(s.out.mesh, model.triangles(), s.out.camera, o.model_silhouette);
+  s.matcher.match(s.model_silhouette.outline(), s.pairs);
+  for (const SilhouetteCorrespondence& pair : s.pairs) {
+    silhouette_sq += pair.signed_distance_px * pair.signed_distance_px;
+    ++silhouette_n;
+  }
+  s.out.markers.clear();
+  for (size_t i = 0; i < s.markers.size(); ++i) {
+    FittedMarker m;
+    m.marker = s.markers[i].marker;
+    m.given_px = s.markers[i].pixel;
+    m.fitted_px = s.out.camera.project(s.points[i].evaluate(s.out.mesh));
+    marker_sq += (m.fitted_px - m.given_px).squaredNorm();
+    ++marker_n;
+    s.out.markers.push_back(m);
+  }
+  cv::Mat model_mask = s.model_silhouette.mask();
+  if (model_mask.size() != s.input->mask.size()) {
+    cv::Mat full;
+    cv::resize(model_mask, full, s.input->mask.size(), 0, 0, cv::INTER_NEAREST);
+    model_mask = full;
+  }
+  s.out.iou = silhouetteIoU(model_mask, s.input->mask, s.input->valid_region);
+}
+
+ImageFitter::ImageFitter(const BilinearModel& model) : impl_(std::make_unique<Impl>(model)) {}
+ImageFitter::~ImageFitter() = default;
+
+ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const ImageFitOptions& options,
+                                const std::function<void(int, int)>& progress) {
+  const auto start = Clock::now();
+  options.Check();
+  if (images.empty()) throw Error("ImageFitter::fit: no image");
+  Impl& m = *impl_;
+  const BilinearModel& model = m.model;
+  m.laplace.setOptions(options.laplace);
+  ImageFitResult result;
+  result.x = model.meanShape();
+  model.synthesize(result.x, model.restPose(), m.workspace, m.mean_body);
+
+  std::vector<ImageState> states(images.size());
+  for (size_t i = 0; i < images.size(); ++i) {
+    m.prepareImage(states[i], images[i], static_cast<int>(i), options);
+    m.startOrthographic(states[i], options);
+  }
+  for (int it = 0; it < options.max_iterations; ++it) {
+    const auto iteration_start = Clock::now();
+    const bool perspective_now = it >= options.orthographic_iterations;
+    ImageFitIteration record;
+    // Steps 1-2 and the pose of step 3, image by image.
+    for (ImageState& s : states) {
+      double ignored_sq = 0, ignored_sil = 0;
+      int ignored_n = 0, ignored_sil_n = 0;
+      m.measure(s, options, ignored_sq, ignored_n, ignored_sil, ignored_sil_n);
+      if (perspective_now && !s.out.camera.isPerspective()) {
+        m.updateCamera(s, true, options);
+        m.measure(s, options, ignored_sq, ignored_n, ignored_sil, ignored_sil_n);
+      }
+      m.addConstraints(s, options);
+      if (!m.laplace.solve(s.out.mesh, m.constraints, s.deformed)) {
+        throw Error(s.name + ": the Laplace deformation's factorisation failed");
+      }
+      model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
+    }
+    // Step 3's shape: one x for every image.
+    m.evidence = ShapeEvidence();
+    for (ImageState& s : states) {
+      model.addShapeEvidence(s.deformed, s.out.y, result.x, m.workspace, m.evidence);
+    }
+    result.x = model.solveShape(m.evidence, options.shape_prior_weight);
+    double marker_sq = 0, silhouette_sq = 0, iou_sum = 0;
+    int marker_n = 0, silhouette_n = 0;
+    for (ImageState& s : states) {
+      model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
+      model.synthesize(result.x, s.out.y, s.out.world_from_body, m.workspace, s.out.mesh);
+      // The change of shape and pose, not of the global motion: with the focal length
+      // unknown the body and the camera may still slide together along the view.
+      std::swap(s.body, s.body_previous);
+      model.synthesize(result.x, s.out.y, m.workspace, s.body);
+      record.change_m = std::max(record.change_m, s.body_previous.rows() == s.body.rows()
+                                                      ? meanDisplacement(s.body, s.body_previous)
+                                                  : s.body.rows() ? 1.0
+                                                                  : 0.0);
+      // Step 4 (perspective iterations), then the figures of the new body and camera.
+      if (perspective_now) {
+        m.measure(s, options, marker_sq, marker_n, silhouette_sq, silhouette_n);
+        m.updateCamera(s, true, options);
+        marker_sq = silhouette_sq = 0;
+        marker_n = silhouette_n = 0;
+      }
+    }
+    for (ImageState& s : states) {
+      m.measure(s, options, marker_sq, marker_n, silhouette_sq, silhouette_n);
+      iou_sum += s.out.iou;
+    }
+    record.marker_rms_px = marker_n ? std::sqrt(marker_sq / marker_n) : 0.0;
+    record.silhouette_rms_px = silhouette_n ? std::sqrt(silhouette_sq / silhouette_n) : 0.0;
+    record.iou = iou_sum / states.size();
+    record.perspective = perspective_now;
+    record.seconds = secondsSince(iteration_start);
+    result.iterations.push_back(record);
+    if (progress) progress(it + 1, options.max_iterations);
+    // Converged when the bodies stop moving under the camera they will be reported with.
+    if (record.change_m < options.convergence_m &&
+        (perspective_now || options.orthographic_iterations >= options.max_iterations)) {
+      result.converged = true;
+      break;
+    }
+  }
+  for (ImageState& s : states) result.images.push_back(std::move(s.out));
+  model.synthesize(result.x, model.restPose(), m.workspace, result.rest_mesh);
+  if (model.hasMeasurementRegressor()) result.measurements = model.predictMeasurements(result.x);
+  result.seconds = secondsSince(start);
+  return result;
+}
+
+}  // namespace embody

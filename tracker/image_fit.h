@@ -1,0 +1,139 @@
+// Pose, shape and camera of one person from one or several images (Hasler et al., CVPR
+// 2010, Sec. 3 and 4.4): the mean body under an orthographic camera fitted to the
+// markers, then, until the body stops moving,
+//   1. correspondences: markers to their projection rays (Eq. 7), the model's outline
+//      (rim) vertices to the image silhouette by ICP, each a plane (Eq. 8);
+//   2. Laplace deformation of the body onto them (tracker/laplace_deformation.h);
+//   3. projection of the deformed meshes onto the bilinear model: each image's pose y
+//      given the shared shape x, then x from every image's shape evidence summed
+//      (information form: one shape for all images), and synthesis;
+//   4. each image's camera from the synthesised body's 2D-3D correspondences (Sec. 3.1),
+//      perspective from the `orthographic_iterations`-th iteration on.
+// Metres; pixels and cameras in OpenCV's convention (tracker/image_camera.h). Every
+// image has its own world frame (the one its camera and its body's pose are in).
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <functional>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "core/body_measurements.h"
+#include "core/mesh.h"
+#include "model/bilinear_model.h"
+#include "tracker/camera_calibration.h"
+#include "tracker/fit_input.h"
+#include "tracker/image_camera.h"
+#include "tracker/laplace_deformation.h"
+#include "tracker/markers.h"
+#include "tracker/model_silhouette.h"
+#include "tracker/silhouette.h"
+#include "tracker/silhouette_correspondences.h"
+
+namespace embody {
+
+enum class CameraMethod {
+  kDlt,     // the paper's: DLT on the correspondences, then the constrained refinement
+  kRefine,  // the constrained refinement alone, from the previous camera
+};
+
+struct ImageFitOptions {
+  int max_iterations = 12;
+  // Iterations under the orthographic camera before the first perspective one (0: the
+  // perspective camera from the start; max_iterations or more: orthographic only).
+  int orthographic_iterations = 2;
+  double start_focal_35mm = 50.0;  // the first perspective camera's lens (35 mm equivalent)
+  CameraMethod camera_method = CameraMethod::kRefine;
+  // Converged when no image's body changes shape or pose by more than this between
+  // iterations (mean vertex displacement of the posed body in its own frame, metres: the
+  // global motion is left out, since body and camera may slide together along the view
+  // where the focal length is weakly determined).
+  double convergence_m = 0.5e-3;
+  bool use_silhouette = true;  // false: markers only
+  // Constraint weights: a marker's ray times its confidence, a silhouette plane (their
+  // sum over all planes of an image is scaled to silhouette_weight times the markers').
+  double marker_weight = 1.0;
+  double silhouette_weight = 1.0;
+  // The shape prior (BilinearModel::solveShape): 0 none.
+  double shape_prior_weight = 1e-4;
+  LaplaceDeformationOptions laplace;
+  CorrespondenceOptions correspondences;
+  ModelSilhouetteOptions model_silhouette;
+  SilhouetteOptions silhouette;
+  PerspectiveFitOptions perspective;
+  // Throws embody::Error naming the first bad field.
+  void Check() const;
+};
+
+// Where the fit placed a marker it was given.
+struct FittedMarker {
+  Marker marker = Marker::kHeadTop;
+  Eigen::Vector2d given_px = Eigen::Vector2d::Zero();
+  Eigen::Vector2d fitted_px = Eigen::Vector2d::Zero();  // the fitted body point's image
+};
+
+struct ImageFitIteration {
+  double marker_rms_px = 0;      // over the markers used, per image then pooled
+  double silhouette_rms_px = 0;  // ICP pairs' distance along the image normal
+  double iou = 0;                // mean over images with a mask
+  double change_m = 0;           // the largest image's change of shape and pose (above)
+  bool perspective = false;      // the cameras were perspective
+  double seconds = 0;
+};
+
+struct FittedImage {
+  ImageCamera camera;
+  PoseCoefficients y;
+  Eigen::Isometry3d world_from_body = Eigen::Isometry3d::Identity();
+  Vertices mesh;  // #V x 3, this image's world frame
+  std::vector<FittedMarker> markers;
+  std::vector<Marker> ignored_markers;  // names the model cannot place
+  double iou = 0;                       // model vs image mask (valid region only), 0 without a mask
+  double camera_rms_px = 0;             // the last camera fit's reprojection error
+};
+
+struct ImageFitResult {
+  ShapeCoefficients x;  // shared by all images
+  std::vector<FittedImage> images;
+  std::vector<ImageFitIteration> iterations;
+  bool converged = false;
+  Vertices rest_mesh;                            // shape x in the rest pose, body frame
+  std::optional<BodyMeasurements> measurements;  // from x, when the model has a regressor
+  double seconds = 0;
+};
+
+// The body point a marker names, as a weighted mean of mesh vertices: the model's anchor
+// vertex (model/bilinear_model.h ModelMarkers) for head_top, hands, feet and pelvis.
+// Empty when the model cannot place it.
+struct BodyPoint {
+  std::vector<int> vertices;
+  std::vector<double> weights;  // >= 0, sum 1
+  bool empty() const { return vertices.empty(); }
+  Eigen::Vector3d evaluate(const Vertices& mesh) const;
+};
+BodyPoint bodyPoint(const BilinearModel& model, Marker marker);
+
+// Reusable fitter for one model: the Laplace deformation's symbolic factorisation and
+// every buffer are made once and kept across fits (same topology).
+class ImageFitter {
+ public:
+  explicit ImageFitter(const BilinearModel& model);
+  ~ImageFitter();
+
+  // Fits `images` (their masks are required here; automatic segmentation is the caller's)
+  // with the shape shared by all of them. `progress(iteration, max_iterations)` after
+  // each iteration. Throws embody::Error naming the image for: no image, a missing mask,
+  // an unusable silhouette (empty, too small), fewer than 3 markers the model can place,
+  // bad options.
+  ImageFitResult fit(const std::vector<FitImage>& images, const ImageFitOptions& options = {},
+                     const std::function<void(int, int)>& progress = {});
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace embody
