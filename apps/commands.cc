@@ -9,6 +9,7 @@ Command addInfoCommand(CLI::App& app);
 Command addReplayCommand(CLI::App& app);
 Command addTrainCommand(CLI::App& app);
 Command addEvalCommand(CLI::App& app);
+Command addFitCommand(CLI::App& app);
 
 namespace {
 std::vector<Command>& commands() {
@@ -23,6 +24,7 @@ void registerCommands(CLI::App& app) {
   commands().push_back(addReplayCommand(app));
   commands().push_back(addTrainCommand(app));
   commands().push_back(addEvalCommand(app));
+  commands().push_back(addFitCommand(app));
   commands().push_back(addInfoCommand(app));
 }
 

@@ -67,8 +67,10 @@ target_compile_definitions(embody_model_evaluation_tests PRIVATE
 # The image fit on bodies of the default model, rendered by synth's camera (an
 # independent rasteriser): tracker + synth, skipped without the default model.
 embody_add_test(fit SOURCES fit/image_fit_test.cc
-  DEPS embody_tracker embody_synth embody_test_support
+  DEPS embody_tracker embody_synth embody_test_support nlohmann_json::nlohmann_json
   LABELS "tracker;slow")
+target_compile_definitions(embody_fit_tests PRIVATE
+  EMBODY_FIT_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fit/data")
 
 # Scheduling for parallel runs (scripts/test.sh): the slow programs first, so that they
 # share the cores from the start (relative minutes of a release run).
@@ -79,7 +81,7 @@ set_tests_properties(body PROPERTIES COST 1)
 # recording, and a clear error for a missing file.
 add_test(NAME apps_version COMMAND embody --version)
 set_tests_properties(apps_version PROPERTIES PASS_REGULAR_EXPRESSION "^embody ${PROJECT_VERSION}")
-foreach(sub database render replay info train)
+foreach(sub database render replay info train fit)
   add_test(NAME apps_help_${sub} COMMAND embody ${sub} --help)
   set_tests_properties(apps_help_${sub} PROPERTIES PASS_REGULAR_EXPRESSION "Usage:.*${sub}")
 endforeach()
@@ -99,6 +101,8 @@ set_tests_properties(apps_replay_missing PROPERTIES WILL_FAIL TRUE)
 add_test(NAME apps_replay_missing_message COMMAND embody replay /nonexistent/clip.json)
 set_tests_properties(apps_replay_missing_message PROPERTIES
   PASS_REGULAR_EXPRESSION "error: .*/nonexistent/clip.json")
+add_test(NAME apps_fit_missing COMMAND embody fit /nonexistent/fit.json)
+set_tests_properties(apps_fit_missing PROPERTIES PASS_REGULAR_EXPRESSION "error: .*/nonexistent/fit.json")
 # Every command-line test takes well under a second (the bundled replay: a few).
 get_property(tests DIRECTORY PROPERTY TESTS)
 list(FILTER tests INCLUDE REGEX "^apps_")

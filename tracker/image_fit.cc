@@ -1,7 +1,9 @@
 #include "tracker/image_fit.h"
 
+#include <Eigen/Geometry>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
@@ -144,8 +146,12 @@ void ImageFitter::Impl::prepareImage(ImageState& s, const FitImage& image, int i
 }
 
 // Sec. 3: the mean body, rigidly rotated, scaled and translated to fit the markers under
-// an orthographic camera. A nearly planar marker set leaves front and back ambiguous:
-// the one whose footprint overlaps the silhouette better wins.
+// an orthographic camera. The rest pose's arms rarely hang like the person's, and a
+// nearly planar marker set fits a body turned sideways about as well as a frontal one, so
+// the rotation is chosen by the silhouette too: the markers' best fit, its mirror, and
+// the body facing the camera or away, turned by up to 40 degrees, each scaled and shifted
+// onto the markers, scored by how well its footprint overlaps the mask less its marker
+// error relative to the markers' extent.
 void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& o) {
   const cv::Size size = s.input->image.size();
   points_3d.clear();
@@ -156,16 +162,41 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
     pixels.push_back(s.markers[i].pixel);
     weights.push_back(s.markers[i].confidence);
   }
-  const CameraFit fit = fitOrthographicCamera(points_3d, pixels, weights, size.width, size.height);
-  s.out.camera = fit.camera;
-  if (fit.ambiguous) {
-    s.model_silhouette.compute(mean_body, model.triangles(), fit.camera, o.model_silhouette);
-    const double iou =
-        silhouetteIoU(s.model_silhouette.mask(), s.input->mask, s.input->valid_region);
-    s.model_silhouette.compute(mean_body, model.triangles(), fit.mirror_camera, o.model_silhouette);
-    const double mirror_iou =
-        silhouetteIoU(s.model_silhouette.mask(), s.input->mask, s.input->valid_region);
-    if (mirror_iou > iou) s.out.camera = fit.mirror_camera;
+  Eigen::AlignedBox2d extent;
+  for (const Eigen::Vector2d& p : pixels) extent.extend(p);
+  const double extent_px = std::max(1.0, extent.sizes().maxCoeff());
+  const CameraFit best = fitOrthographicCamera(points_3d, pixels, weights, size.width, size.height);
+  std::vector<ImageCamera> candidates{best.camera};
+  if (best.ambiguous) candidates.push_back(best.mirror_camera);
+  const Eigen::Matrix3d facing = Eigen::Vector3d(1, -1, -1).asDiagonal();  // body +z to camera
+  for (double turn_deg : {0.0, 180.0}) {
+    for (double yaw_deg : {0.0, -20.0, 20.0, -40.0, 40.0}) {
+      const double yaw = (turn_deg + yaw_deg) * M_PI / 180.0;
+      OrthographicFitOptions fixed;
+      fixed.fixed_cam_from_world_rotation =
+          facing * Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix();
+      candidates.push_back(
+          fitOrthographicCamera(points_3d, pixels, weights, size.width, size.height, fixed).camera);
+    }
+  }
+  double best_score = -std::numeric_limits<double>::infinity();
+  for (const ImageCamera& camera : candidates) {
+    s.model_silhouette.compute(mean_body, model.triangles(), camera, o.model_silhouette);
+    cv::Mat footprint = s.model_silhouette.mask();
+    if (footprint.size() != s.input->mask.size()) {
+      cv::resize(footprint, footprint, s.input->mask.size(), 0, 0, cv::INTER_NEAREST);
+    }
+    double sq = 0;
+    for (size_t i = 0; i < pixels.size(); ++i) {
+      sq += (camera.project(points_3d[i]) - pixels[i]).squaredNorm();
+    }
+    const double rms = std::sqrt(sq / pixels.size());
+    const double score =
+        silhouetteIoU(footprint, s.input->mask, s.input->valid_region) - 2.0 * rms / extent_px;
+    if (score > best_score) {
+      best_score = score;
+      s.out.camera = camera;
+    }
   }
   s.out.y = model.restPose();
   s.out.world_from_body = Eigen::Isometry3d::Identity();

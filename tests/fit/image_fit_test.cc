@@ -5,7 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <nlohmann/json.hpp>
 
 #include "core/error.h"
 #include "core/random.h"
@@ -114,6 +116,31 @@ TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
   EXPECT_LT(result.iterations.back().marker_rms_px, 8.0);
   EXPECT_TRUE(fitted.camera.isPerspective());
   ASSERT_TRUE(result.measurements);
+}
+
+// A real photo (../shared/data/real/ryota.png, its mask, the anchors placed by hand in
+// tests/fit/data/ryota_markers.json): the fitted body covers the person.
+TEST(ImageFitTest, FitsARealPhoto) {
+  REQUIRE_DEFAULT_MODEL();
+  EMBODY_REQUIRE_SHARED_DATA();
+  const std::filesystem::path real = testing::sharedDataDir() / "real";
+  const std::filesystem::path fit_file = testing::scratchDir() / "fit.json";
+  {
+    std::ifstream fixture(std::filesystem::path(EMBODY_FIT_DATA_DIR) / "ryota_markers.json");
+    nlohmann::json markers = nlohmann::json::parse(fixture);
+    nlohmann::json fit;
+    fit["images"] = {{{"image", (real / "ryota.png").string()},
+                      {"mask", (real / "ryota_mask.png").string()},
+                      {"markers", markers["markers"]}}};
+    std::ofstream(fit_file) << fit.dump();
+  }
+  const FitInput input = readFitInput(fit_file);
+  ImageFitter fitter(*defaultModel());
+  const ImageFitResult result = fitter.fit(input.images);
+  std::cout << "ryota: IoU " << result.images[0].iou << ", markers "
+            << result.iterations.back().marker_rms_px << " px, " << result.seconds << " s\n";
+  EXPECT_GT(result.images[0].iou, 0.9);
+  EXPECT_LT(result.iterations.back().marker_rms_px, 6.0);
 }
 
 TEST(ImageFitTest, BadInputNamesTheImage) {
