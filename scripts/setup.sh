@@ -110,7 +110,9 @@ sources_key() {  # sha1 of the named files and folders' sources, then of the ext
   (cd "$repo" && { find "$@" -type f \( -name '*.cc' -o -name '*.h' \) | sort | xargs sha1sum;
                    echo "$text"; }) | sha1sum | cut -d' ' -f1
 }
-database_key=$(sources_key "$database_recipe" core body synth model/database.h model/database.cc \
+database_key=$(sources_key "$database_recipe" core body synth/database_builder.h \
+  synth/database_builder.cc synth/population.h synth/population.cc synth/makehuman_tracking.h \
+  synth/makehuman_tracking.cc synth/shape_json.h synth/shape_json.cc model/database.h model/database.cc \
   model/topology.h model/topology.cc model/mesh_quality.h model/mesh_quality.cc \
   model/biometrics.h model/biometrics.cc apps/cmd_database.cc apps/progress.h apps/shared_data.h)
 model_key=$(sources_key "$database_key; $model_recipe" model apps/cmd_train.cc)

@@ -10,9 +10,8 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
-#include "core/random.h"
 #include "synth/default_models.h"
-#include "synth/render.h"
+#include "synth/fit_scene.h"
 #include "tests/support/data_dirs.h"
 #include "tests/support/errors.h"
 
@@ -34,55 +33,13 @@ const BilinearModel* defaultModel() {
                  << ": scripts/setup.sh builds it";              \
   }
 
-struct Scene {
-  ShapeCoefficients x;
-  PoseCoefficients y;
-  Vertices mesh;  // world
-  PinholeCamera camera;
-  FitImage image;
-};
-
-// A person of random shape (within the prior) in the rest pose, seen frontally through a
-// 50 mm lens from 4.5 m, yawed by `yaw_rad`; markers are the anchors' true projections
-// plus `noise_px` of noise.
-Scene makeScene(const BilinearModel& model, uint64_t seed, double yaw_rad, double noise_px) {
-  Random random(seed);
-  Scene scene;
-  scene.x = model.meanShape();
-  for (int c = 0; c < std::min(8, static_cast<int>(scene.x.x.size())); ++c) {
-    scene.x.x(c) = 0.6 * random.normal() * std::sqrt(model.shapeVariances()(c));
-  }
-  scene.y = model.restPose();
-  BilinearModel::Workspace ws;
-  Eigen::Isometry3d world_from_body = Eigen::Isometry3d::Identity();
-  world_from_body.linear() =
-      Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  model.synthesize(scene.x, scene.y, world_from_body, ws, scene.mesh);
-  scene.camera = PinholeCamera::fromFocal(640, 480, 50.0 / 36.0 * 640);
-  const Eigen::Vector3d centre = scene.mesh.colwise().mean().transpose();
-  scene.camera.lookAt(centre + Eigen::Vector3d(0, 0, 4.5), centre);
-  Renderer renderer;
-  RenderOutput out;
-  RenderLayer layer;
-  layer.vertices = &scene.mesh;
-  layer.triangles = &model.triangles();
-  renderer.render(scene.camera, std::span<const RenderLayer>(&layer, 1), cv::Mat(), RenderOptions(),
-                  out);
-  scene.image.image = out.image;
-  scene.image.mask = out.mask;
-  for (Marker marker : {Marker::kHeadTop, Marker::kLeftHand, Marker::kRightHand, Marker::kLeftFoot,
-                        Marker::kRightFoot, Marker::kPelvis}) {
-    const Eigen::Vector3d p = bodyPoint(model, marker).evaluate(scene.mesh);
-    const Eigen::Vector2d noise(random.normal(), random.normal());
-    scene.image.markers.push_back({marker, scene.camera.project(p) + noise_px * noise, 1.0});
-  }
-  return scene;
-}
-
 TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
   REQUIRE_DEFAULT_MODEL();
   const BilinearModel& model = *defaultModel();
-  const Scene scene = makeScene(model, 3, 0.2, 2.0);
+  FitSceneOptions scene_options;
+  scene_options.yaw_rad = 0.2;
+  scene_options.seed = 3;
+  const FitScene scene = renderFitScene(model, scene_options);
   ImageFitter fitter(model);
   ImageFitOptions options;
   const ImageFitResult result = fitter.fit({scene.image}, options);
@@ -146,7 +103,9 @@ TEST(ImageFitTest, FitsARealPhoto) {
 TEST(ImageFitTest, BadInputNamesTheImage) {
   REQUIRE_DEFAULT_MODEL();
   const BilinearModel& model = *defaultModel();
-  Scene scene = makeScene(model, 5, 0.0, 0.0);
+  FitSceneOptions scene_options;
+  scene_options.seed = 5;
+  const FitScene scene = renderFitScene(model, scene_options);
   ImageFitter fitter(model);
   EXPECT_ERROR_HAS(fitter.fit({}), "no image");
   FitImage few = scene.image;
