@@ -37,6 +37,17 @@ void LaplaceDeformationOptions::Check() const {
   checkWeight(anchor_weight, true, "anchor_weight");
   checkWeight(ray_weight, false, "ray_weight");
   checkWeight(plane_weight, false, "plane_weight");
+  if (solver != LaplaceSolver::kExact && solver != LaplaceSolver::kFast) {
+    throw Error("LaplaceDeformationOptions: solver is not kExact or kFast");
+  }
+  if (!(fast_tolerance > 0.0 && fast_tolerance < 1.0)) {
+    throw Error("LaplaceDeformationOptions: fast_tolerance = " + std::to_string(fast_tolerance) +
+                " must be in (0, 1)");
+  }
+  if (fast_max_iterations < 1) {
+    throw Error("LaplaceDeformationOptions: fast_max_iterations = " +
+                std::to_string(fast_max_iterations) + " must be >= 1");
+  }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -138,6 +149,23 @@ struct LaplaceDeformation::Impl {
   SparseMatrix A;  // upper triangle of the permuted 3V system
   Eigen::SimplicialLLT<SparseMatrix, Eigen::Upper, Eigen::NaturalOrdering<int>> llt;
   Eigen::VectorXd rhs, x;
+  bool exact_analyzed = false;
+
+  // kFast: the scalar S = w_L L^T L + w_anchor I on the vertex pattern (b_start, b_col:
+  // CSR of a symmetric pattern = CSC), its Cholesky factor, and the CG workspace (#V x 3,
+  // column-major so that each coordinate is one right-hand side).
+  using Block3 = Eigen::Matrix<double, Eigen::Dynamic, 3>;
+  SparseMatrix S;
+  Eigen::SimplicialLLT<SparseMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> s_llt;
+  bool s_analyzed = false, s_factored = false;  // s_factored: for the current v0, weights
+  Block3 cg_b, cg_x, cg_r, cg_z, cg_p, cg_q;
+  struct FastTerm {
+    int begin, end;
+    Eigen::Matrix3d M;  // kind weight * weight * (I - d d^T) or nu nu^T
+  };
+  std::vector<FastTerm> fast_terms;
+  bool have_previous = false;  // cg_x holds the last kFast solution
+  LaplaceSolveStats stats;
   Vertices reference, lap_rhs, delta;  // v0; L^T delta (without w_L); delta = L v0
   std::vector<double> ray_residuals, plane_residuals;
 
@@ -156,6 +184,16 @@ struct LaplaceDeformation::Impl {
     }
   }
   void build(const std::vector<std::vector<int>>& groups);
+  void analyzeExact() {
+    if (exact_analyzed) return;
+    llt.analyzePattern(A);
+    exact_analyzed = true;
+  }
+  bool solveExact(const LaplaceConstraints& constraints);
+  bool solveFast(const LaplaceConstraints& constraints);
+  void factorS();
+  // Y = A X (the system of E, constraints as in addConstraints).
+  void applyA(const LaplaceConstraints& c, const Block3& X, Block3& Y) const;
   void checkConstraints(const std::vector<LaplaceConstraints::Item>& items,
                         const LaplaceConstraints& c, bool is_ray) const;
   void addConstraints(const std::vector<LaplaceConstraints::Item>& items,
@@ -222,6 +260,18 @@ void LaplaceDeformation::Impl::build(const std::vector<std::vector<int>>& groups
   }
   b_col.resize(b_start[V]);
   for (int i = 0; i < V; ++i) std::copy(adj[i].begin(), adj[i].end(), b_col.begin() + b_start[i]);
+  // kFast's scalar S on the same pattern (full symmetric; the factor reads its lower part).
+  S = SparseMatrix(V, V);
+  S.resizeNonZeros(b_start[V]);
+  std::copy(b_start.begin(), b_start.end(), S.outerIndexPtr());
+  std::copy(b_col.begin(), b_col.end(), S.innerIndexPtr());
+  std::fill(S.valuePtr(), S.valuePtr() + S.nonZeros(), 0.0);
+  cg_b.resize(V, 3);
+  cg_x.resize(V, 3);
+  cg_r.resize(V, 3);
+  cg_z.resize(V, 3);
+  cg_p.resize(V, 3);
+  cg_q.resize(V, 3);
 
   // Fill-reducing ordering of the vertices (AMD), each vertex's x, y, z kept together.
   {
@@ -293,7 +343,7 @@ void LaplaceDeformation::Impl::build(const std::vector<std::vector<int>>& groups
     const auto& base = block_base[diag_block[i]];
     for (int b = 0; b < 3; ++b) A.valuePtr()[base[b] + b] = 1.0;
   }
-  llt.analyzePattern(A);
+  if (options.solver == LaplaceSolver::kExact) analyzeExact();
 
   // The products of L^T L: (L^T L)_ij = sum_k L_ki L_kj over the rows k holding both.
   ltl_block.clear();
@@ -518,6 +568,137 @@ void LaplaceDeformation::setReference(const Vertices& reference) {
                                           m.l_start[i + 1] - m.l_start[i]);
   }
   m.have_reference = true;
+  m.s_factored = false;  // kFast factors S lazily, in the next solve
+}
+
+bool LaplaceDeformation::Impl::solveExact(const LaplaceConstraints& constraints) {
+  analyzeExact();
+  const double wl = options.laplacian_weight, wa = options.anchor_weight;
+  // Laplacian and anchor terms.
+  std::fill(A.valuePtr(), A.valuePtr() + A.nonZeros(), 0.0);
+  double* v = A.valuePtr();
+  for (size_t b = 0; b < block_base.size(); ++b) {
+    for (int a = 0; a < 3; ++a) v[block_base[b][a] + a] = wl * ltl_value[b];
+  }
+  for (int i = 0; i < V; ++i) {
+    const auto& base = block_base[diag_block[i]];
+    const int p = 3 * new_index[i];
+    for (int a = 0; a < 3; ++a) {
+      v[base[a] + a] += wa;
+      rhs[p + a] = wl * lap_rhs(i, a) + wa * reference(i, a);
+    }
+  }
+  addConstraints(constraints.rays_, constraints, true, options.ray_weight);
+  addConstraints(constraints.planes_, constraints, false, options.plane_weight);
+
+  llt.factorize(A);
+  if (llt.info() != Eigen::Success) return false;
+  x = llt.solve(rhs);
+  if (!x.allFinite()) return false;
+  stats = LaplaceSolveStats();
+  return true;
+}
+
+void LaplaceDeformation::Impl::factorS() {
+  const double wl = options.laplacian_weight, wa = options.anchor_weight;
+  double* s = S.valuePtr();
+  for (int i = 0; i < V; ++i) {
+    for (int e = b_start[i]; e < b_start[i + 1]; ++e) {
+      s[e] = wl * ltl_value[b_block[e]] + (b_col[e] == i ? wa : 0.0);
+    }
+  }
+  if (!s_analyzed) {
+    s_llt.analyzePattern(S);
+    s_analyzed = true;
+  }
+  s_llt.factorize(S);
+  s_factored = s_llt.info() == Eigen::Success;
+}
+
+void LaplaceDeformation::Impl::applyA(const LaplaceConstraints& c, const Block3& X,
+                                      Block3& Y) const {
+  Y.noalias() = S * X;  // S (x) I3: the same S on each coordinate
+  for (const FastTerm& t : fast_terms) {
+    Eigen::Vector3d p = Eigen::Vector3d::Zero();
+    for (int e = t.begin; e < t.end; ++e)
+      p += c.point_weights_[e] * X.row(c.vertices_[e]).transpose();
+    const Eigen::Vector3d q = t.M * p;
+    for (int e = t.begin; e < t.end; ++e)
+      Y.row(c.vertices_[e]) += c.point_weights_[e] * q.transpose();
+  }
+}
+
+bool LaplaceDeformation::Impl::solveFast(const LaplaceConstraints& c) {
+  stats = LaplaceSolveStats();
+  if (!s_factored) {
+    factorS();
+    stats.refactored = true;
+    if (!s_factored) return false;
+  }
+  const double wl = options.laplacian_weight, wa = options.anchor_weight;
+  // b = w_L L^T delta + w_anchor v0 + sum w u_a M c.
+  cg_b = wl * lap_rhs + wa * reference;
+  fast_terms.clear();
+  auto gather = [&](const std::vector<LaplaceConstraints::Item>& items, bool is_ray,
+                    double kind_weight) {
+    for (const auto& item : items) {
+      const double w = kind_weight * item.weight;
+      if (w == 0.0) continue;
+      const Eigen::Vector3d d = item.direction.normalized();
+      const Eigen::Matrix3d M =
+          w * (is_ray ? Eigen::Matrix3d(Eigen::Matrix3d::Identity() - d * d.transpose())
+                      : Eigen::Matrix3d(d * d.transpose()));
+      const Eigen::Vector3d Mc = M * item.origin;
+      for (int e = item.begin; e < item.end; ++e) {
+        cg_b.row(c.vertices_[e]) += c.point_weights_[e] * Mc.transpose();
+      }
+      fast_terms.push_back({item.begin, item.end, M});
+    }
+  };
+  gather(c.rays_, true, options.ray_weight);
+  gather(c.planes_, false, options.plane_weight);
+
+  // The tolerance's scale: the residual at the reference (v0 solves E without constraints).
+  cg_x = reference;
+  applyA(c, cg_x, cg_q);
+  cg_r = cg_b - cg_q;
+  const double scale = cg_r.norm();
+  if (options.warm_start && have_previous) {
+    // cg_x was overwritten above: the previous solution is kept in cg_p meanwhile.
+    cg_x = cg_p;
+    applyA(c, cg_x, cg_q);
+    cg_r = cg_b - cg_q;
+  }
+  double r_norm = cg_r.norm();
+  const double target = options.fast_tolerance * scale;
+  int it = 0;
+  if (r_norm > target) {
+    cg_z = s_llt.solve(cg_r);
+    cg_p = cg_z;
+    double rz = (cg_r.array() * cg_z.array()).sum();
+    for (it = 1; it <= options.fast_max_iterations; ++it) {
+      applyA(c, cg_p, cg_q);
+      const double pq = (cg_p.array() * cg_q.array()).sum();
+      if (!(pq > 0.0)) return false;  // A is positive definite: only a numerical failure
+      const double alpha = rz / pq;
+      cg_x += alpha * cg_p;
+      cg_r -= alpha * cg_q;
+      r_norm = cg_r.norm();
+      if (r_norm <= target || it == options.fast_max_iterations) break;
+      cg_z = s_llt.solve(cg_r);
+      const double rz_next = (cg_r.array() * cg_z.array()).sum();
+      cg_p = cg_z + (rz_next / rz) * cg_p;
+      rz = rz_next;
+    }
+    it = std::min(it, options.fast_max_iterations);
+  }
+  stats.iterations = it;
+  stats.relative_residual = scale > 0.0 ? r_norm / scale : 0.0;
+  stats.converged = r_norm <= target || scale == 0.0;
+  if (!cg_x.allFinite()) return false;
+  cg_p = cg_x;  // kept for the next warm start
+  have_previous = true;
+  return true;
 }
 
 bool LaplaceDeformation::solve(const LaplaceConstraints& constraints, Vertices& out) {
@@ -526,31 +707,16 @@ bool LaplaceDeformation::solve(const LaplaceConstraints& constraints, Vertices& 
     throw Error("LaplaceDeformation::solve: no reference (setReference first)");
   m.checkConstraints(constraints.rays_, constraints, true);
   m.checkConstraints(constraints.planes_, constraints, false);
-  const double wl = m.options.laplacian_weight, wa = m.options.anchor_weight;
-  // Laplacian and anchor terms.
-  std::fill(m.A.valuePtr(), m.A.valuePtr() + m.A.nonZeros(), 0.0);
-  double* v = m.A.valuePtr();
-  for (size_t b = 0; b < m.block_base.size(); ++b) {
-    for (int a = 0; a < 3; ++a) v[m.block_base[b][a] + a] = wl * m.ltl_value[b];
-  }
-  for (int i = 0; i < m.V; ++i) {
-    const auto& base = m.block_base[m.diag_block[i]];
-    const int p = 3 * m.new_index[i];
-    for (int a = 0; a < 3; ++a) {
-      v[base[a] + a] += wa;
-      m.rhs[p + a] = wl * m.lap_rhs(i, a) + wa * m.reference(i, a);
+  if (m.options.solver == LaplaceSolver::kExact) {
+    if (!m.solveExact(constraints)) return false;
+    if (out.rows() != m.V) out.resize(m.V, 3);
+    for (int i = 0; i < m.V; ++i) {
+      out.row(i) = m.x.segment<3>(3 * m.new_index[i]).transpose();
     }
-  }
-  m.addConstraints(constraints.rays_, constraints, true, m.options.ray_weight);
-  m.addConstraints(constraints.planes_, constraints, false, m.options.plane_weight);
-
-  m.llt.factorize(m.A);
-  if (m.llt.info() != Eigen::Success) return false;
-  m.x = m.llt.solve(m.rhs);
-  if (!m.x.allFinite()) return false;
-  if (out.rows() != m.V) out.resize(m.V, 3);
-  for (int i = 0; i < m.V; ++i) {
-    out.row(i) = m.x.segment<3>(3 * m.new_index[i]).transpose();
+  } else {
+    if (!m.solveFast(constraints)) return false;
+    if (out.rows() != m.V) out.resize(m.V, 3);
+    out = m.cg_x;
   }
   // Residuals.
   auto point = [&](const LaplaceConstraints::Item& item) {
@@ -589,11 +755,22 @@ const Eigen::SparseMatrix<double>& LaplaceDeformation::laplacian() const {
 const LaplaceDeformationOptions& LaplaceDeformation::options() const { return impl_->options; }
 void LaplaceDeformation::setOptions(const LaplaceDeformationOptions& options) {
   options.Check();
+  const LaplaceDeformationOptions old = impl_->options;
+  if (options.solver == LaplaceSolver::kExact) impl_->analyzeExact();
   impl_->options = options;
+  if (options.laplacian_weight != old.laplacian_weight ||
+      options.anchor_weight != old.anchor_weight) {
+    impl_->s_factored = false;
+  }
 }
 int LaplaceDeformation::vertexCount() const { return impl_->V; }
 long LaplaceDeformation::factorNonZeros() const {
-  return static_cast<long>(impl_->llt.matrixU().nestedExpression().nonZeros());
+  const Impl& m = *impl_;
+  if (m.options.solver == LaplaceSolver::kExact) {
+    return static_cast<long>(m.llt.matrixU().nestedExpression().nonZeros());
+  }
+  return m.s_factored ? static_cast<long>(m.s_llt.matrixL().nestedExpression().nonZeros()) : 0;
 }
+const LaplaceSolveStats& LaplaceDeformation::lastSolveStats() const { return impl_->stats; }
 
 }  // namespace embody

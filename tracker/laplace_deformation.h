@@ -46,11 +46,38 @@
 
 namespace embody {
 
+// How solve() finds the minimiser of E.
+//   kExact: sparse Cholesky of the coupled 3#V system (2-ring pattern, x, y, z coupled by
+//     the constraints), factored numerically on every solve: exact, ~2 s at 4000 vertices.
+//   kFast: conjugate gradients on the same system, preconditioned by S^-1 (x) I3 with the
+//     scalar S = w_L L^T L + w_anchor I (#V unknowns, the same for x, y and z, factored
+//     once per reference or weight change). Stops at a relative residual (options) or an
+//     iteration cap; lastSolveStats() says which. Converges to kExact's minimiser.
+enum class LaplaceSolver { kExact, kFast };
+
+// What the last solve() did (kFast; kExact reports 0 iterations, converged).
+struct LaplaceSolveStats {
+  int iterations = 0;              // conjugate-gradient iterations
+  double relative_residual = 0.0;  // |b - A v| / |b - A v0| at the end (2-norms)
+  bool converged = true;           // relative_residual <= fast_tolerance
+  bool refactored = false;         // the scalar S was factored in this solve
+};
+
 struct LaplaceDeformationOptions {
   double laplacian_weight = 1.0;  // w_L, > 0 (dimensionless: L's cotangents are)
   double anchor_weight = 1e-6;    // w_anchor, > 0: small, only fixes the null space
   double ray_weight = 1.0;        // w_ray, >= 0, times each ray's own weight
   double plane_weight = 1.0;      // w_plane, >= 0, times each plane's own weight
+  LaplaceSolver solver = LaplaceSolver::kFast;
+  // kFast: stop once |b - A v| <= fast_tolerance |b - A v0| (v0 the reference, so the
+  // measure does not depend on the start), in (0, 1); at most fast_max_iterations >= 1.
+  // On the bench sphere (4002 vertices, 300 planes at weight 100) 1e-3 leaves about
+  // 0.1-0.3 mm of difference to kExact (tests/tracker/laplace_deformation_test.cc).
+  double fast_tolerance = 1e-3;
+  int fast_max_iterations = 200;
+  // kFast: start from the previous solve's result (same vertex count) instead of v0:
+  // fewer iterations when consecutive solves differ little (tracking frame to frame).
+  bool warm_start = false;
   // Throws embody::Error naming the field that is not finite or out of range.
   void Check() const;
 };
@@ -139,11 +166,14 @@ class LaplaceDeformation {
   // setReference).
   const Eigen::SparseMatrix<double>& laplacian() const;
   const LaplaceDeformationOptions& options() const;
-  // New weights for the next solves (the pattern does not depend on them). Check()s.
+  // New weights or solver for the next solves (the pattern does not depend on them; a
+  // switch to kExact does its symbolic factorisation here). Check()s.
   void setOptions(const LaplaceDeformationOptions& options);
   int vertexCount() const;
-  // Nonzeros of the factor (symbolic, fixed at construction): the per-solve cost's scale.
+  // Nonzeros of the factor of the current solver: kExact the 3#V system's (symbolic,
+  // fixed at construction), kFast the scalar S's (0 before its first factorisation).
   long factorNonZeros() const;
+  const LaplaceSolveStats& lastSolveStats() const;
 
  private:
   struct Impl;

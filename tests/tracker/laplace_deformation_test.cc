@@ -118,6 +118,26 @@ Mesh noisySphere(int frequency, unsigned seed = 1) {
   return m;
 }
 
+// The solve tests run for both solvers. kFast gets a tight tolerance here: conjugate
+// gradients reach the exact minimiser (in exact arithmetic within rank(constraints) + 1
+// iterations), so the same tolerances as kExact's hold; its default tolerance is checked
+// against kExact separately (FastSolverMatchesExactAtDefaultTolerance).
+class LaplaceSolvers : public ::testing::TestWithParam<LaplaceSolver> {
+ protected:
+  static LaplaceDeformationOptions withSolver(LaplaceDeformationOptions o = {}) {
+    o.solver = GetParam();
+    o.fast_tolerance = 1e-13;
+    o.fast_max_iterations = 20000;
+    return o;
+  }
+};
+
+INSTANTIATE_TEST_SUITE_P(Solver, LaplaceSolvers,
+                         ::testing::Values(LaplaceSolver::kExact, LaplaceSolver::kFast),
+                         [](const auto& info) {
+                           return info.param == LaplaceSolver::kExact ? "Exact" : "Fast";
+                         });
+
 TEST(LaplaceDeformation, LaplacianIsTheCotangentLaplacian) {
   const Mesh m = noisySphere(3);
   LaplaceDeformation deform(static_cast<int>(m.vertices.rows()), m.triangles);
@@ -133,9 +153,9 @@ TEST(LaplaceDeformation, LaplacianIsTheCotangentLaplacian) {
   EXPECT_GT(delta.row(0).norm(), 1e-3);  // a corner's is not
 }
 
-TEST(LaplaceDeformation, NoConstraintsReturnsTheReference) {
+TEST_P(LaplaceSolvers, NoConstraintsReturnsTheReference) {
   const Mesh m = noisySphere(4);
-  LaplaceDeformation deform(static_cast<int>(m.vertices.rows()), m.triangles);
+  LaplaceDeformation deform(static_cast<int>(m.vertices.rows()), m.triangles, {}, withSolver());
   Vertices out;
   ASSERT_TRUE(deform.solve(m.vertices, LaplaceConstraints(), out));
   EXPECT_LT((out - m.vertices).cwiseAbs().maxCoeff(), 1e-9);
@@ -144,9 +164,8 @@ TEST(LaplaceDeformation, NoConstraintsReturnsTheReference) {
 
 // Every vertex on the camera's ray through its translated position: the mesh follows.
 void expectTranslationRecovered(const ImageCamera& camera, const Eigen::Vector3d& t,
-                                double anchor_weight) {
+                                double anchor_weight, LaplaceDeformationOptions options) {
   const Mesh m = noisySphere(3);
-  LaplaceDeformationOptions options;
   options.anchor_weight = anchor_weight;
   LaplaceDeformation deform(static_cast<int>(m.vertices.rows()), m.triangles, {}, options);
   LaplaceConstraints c;
@@ -177,32 +196,32 @@ ImageCamera orthographicCamera() {
   return camera;
 }
 
-TEST(LaplaceDeformation, PerspectiveRaysRecoverATranslation) {
+TEST_P(LaplaceSolvers, PerspectiveRaysRecoverATranslation) {
   // Rays through one centre fix all three components of the translation. They leave a
   // scaling about the centre free but for the Laplacian term: a tiny anchor, so that its
   // pull towards v0 does not show at 1e-6 m.
   expectTranslationRecovered(perspectiveCamera(), Eigen::Vector3d(0.05, -0.08, 0.3),
-                             /*anchor_weight=*/1e-10);
+                             /*anchor_weight=*/1e-10, withSolver());
 }
 
-TEST(LaplaceDeformation, OrthographicRaysRecoverATranslationAcrossTheRays) {
+TEST_P(LaplaceSolvers, OrthographicRaysRecoverATranslationAcrossTheRays) {
   // Parallel rays say nothing about depth: a translation across them is recovered (the
   // anchor keeps the depth, so it must not be tiny).
   const ImageCamera camera = orthographicCamera();
   const Eigen::Vector3d axis = camera.viewDirection(Eigen::Vector3d::Zero());
   Eigen::Vector3d t(0.1, -0.05, 0.2);
   t -= axis.dot(t) * axis;
-  expectTranslationRecovered(camera, t, LaplaceDeformationOptions().anchor_weight);
+  expectTranslationRecovered(camera, t, LaplaceDeformationOptions().anchor_weight, withSolver());
 }
 
-TEST(LaplaceDeformation, PulledVertexLandsOnItsRayAndNeighboursFollowSmoothly) {
+TEST_P(LaplaceSolvers, PulledVertexLandsOnItsRayAndNeighboursFollowSmoothly) {
   const Mesh m = icosphere(6, 1.0);
   const int V = static_cast<int>(m.vertices.rows());
   const int pulled = 0;
   const Eigen::Vector3d v0 = m.vertices.row(pulled).transpose();
   // A ray across the radial direction through 1.15 v0: the vertex must move out.
   const Eigen::Vector3d across = v0.unitOrthogonal();
-  LaplaceDeformationOptions options;
+  LaplaceDeformationOptions options = withSolver();
   // No other constraint holds the sphere in place: the anchor keeps it from translating.
   options.anchor_weight = 1e-2;
   LaplaceDeformation deform(V, m.triangles, {}, options);
@@ -236,7 +255,7 @@ TEST(LaplaceDeformation, PulledVertexLandsOnItsRayAndNeighboursFollowSmoothly) {
   }
 }
 
-TEST(LaplaceDeformation, PlaneConstraintsFlattenACapAndKeepDetailElsewhere) {
+TEST_P(LaplaceSolvers, PlaneConstraintsFlattenACapAndKeepDetailElsewhere) {
   const Mesh m = noisySphere(5);
   const int V = static_cast<int>(m.vertices.rows());
   const double cut = 0.1 + 0.85;  // the plane x = centre.x + 0.85
@@ -249,7 +268,7 @@ TEST(LaplaceDeformation, PlaneConstraintsFlattenACapAndKeepDetailElsewhere) {
     }
   }
   ASSERT_GE(capped.size(), 5u);
-  LaplaceDeformation deform(V, m.triangles);
+  LaplaceDeformation deform(V, m.triangles, {}, withSolver());
   Vertices out;
   ASSERT_TRUE(deform.solve(m.vertices, c, out));
   for (size_t k = 0; k < capped.size(); ++k) {
@@ -273,7 +292,7 @@ TEST(LaplaceDeformation, PlaneConstraintsFlattenACapAndKeepDetailElsewhere) {
 // Random rays (perspective and parallel), planes and one multi-vertex point on a small
 // mesh: the solve is the minimiser of E (zero gradient by central differences of the
 // test's own E) and equals a dense solve of the normal equations built here.
-TEST(LaplaceDeformation, SolveIsTheMinimiserOfTheEnergy) {
+TEST_P(LaplaceSolvers, SolveIsTheMinimiserOfTheEnergy) {
   const Mesh m = noisySphere(2, 7);
   const int V = static_cast<int>(m.vertices.rows());
   std::mt19937 rng(3);
@@ -310,7 +329,7 @@ TEST(LaplaceDeformation, SolveIsTheMinimiserOfTheEnergy) {
       {joint, {0.1, 0.2, 0.3, 0.4}, Eigen::Vector3d(0.3, 0.2, 0.1), randomUnit(), 4.0, true});
   cs.push_back({{5, 5}, {0.5, 0.5}, Eigen::Vector3d(0.0, 1.0, 0.0), randomUnit(), 1.0, false});
 
-  LaplaceDeformationOptions o;
+  LaplaceDeformationOptions o = withSolver();
   o.laplacian_weight = 2.0;
   o.anchor_weight = 0.01;
   o.ray_weight = 3.0;
@@ -386,7 +405,7 @@ TEST(LaplaceDeformation, SolveIsTheMinimiserOfTheEnergy) {
   }
 }
 
-TEST(LaplaceDeformation, MultiVertexPointLandsOnItsRay) {
+TEST_P(LaplaceSolvers, MultiVertexPointLandsOnItsRay) {
   const Mesh m = noisySphere(4);
   const int V = static_cast<int>(m.vertices.rows());
   const std::vector<int> joint = {3, 40, 77, 100, 121};
@@ -398,7 +417,7 @@ TEST(LaplaceDeformation, MultiVertexPointLandsOnItsRay) {
   const ViewRay ray = camera.ray(camera.project(target));
   LaplaceConstraints c;
   c.addRay(joint, u, ray, 1e6);
-  LaplaceDeformation deform(V, m.triangles, {joint});
+  LaplaceDeformation deform(V, m.triangles, {joint}, withSolver());
   Vertices out;
   ASSERT_TRUE(deform.solve(m.vertices, c, out));
   Eigen::Vector3d p = Eigen::Vector3d::Zero();
@@ -406,15 +425,15 @@ TEST(LaplaceDeformation, MultiVertexPointLandsOnItsRay) {
   EXPECT_GT((p0 - ray.origin).cross(ray.direction).norm(), 0.05);
   EXPECT_LT((p - ray.origin).cross(ray.direction).norm(), 1e-5);
   // Undeclared, the point's vertices are not coupled in the pattern: a clear error.
-  LaplaceDeformation undeclared(V, m.triangles);
+  LaplaceDeformation undeclared(V, m.triangles, {}, withSolver());
   undeclared.setReference(m.vertices);
   EXPECT_ERROR_HAS(undeclared.solve(c, out), "ray 0: vertices 3 and 40 are not coupled");
 }
 
-TEST(LaplaceDeformation, ReferenceReusedForSeveralSolves) {
+TEST_P(LaplaceSolvers, ReferenceReusedForSeveralSolves) {
   const Mesh m = noisySphere(3);
   const int V = static_cast<int>(m.vertices.rows());
-  LaplaceDeformation reused(V, m.triangles);
+  LaplaceDeformation reused(V, m.triangles, {}, withSolver());
   reused.setReference(m.vertices);
   Vertices a, b;
   for (int round = 0; round < 3; ++round) {
@@ -424,19 +443,20 @@ TEST(LaplaceDeformation, ReferenceReusedForSeveralSolves) {
     c.addRay(10 + round, ViewRay{Eigen::Vector3d(0, 0, -5), Eigen::Vector3d(0.01, 0.02, 1.0)},
              50.0);
     ASSERT_TRUE(reused.solve(c, a));
-    LaplaceDeformation fresh(V, m.triangles);
+    LaplaceDeformation fresh(V, m.triangles, {}, withSolver());
     ASSERT_TRUE(fresh.solve(m.vertices, c, b));
+    // kFast: both runs iterate to the same tolerance from the same start.
     EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 1e-12) << round;
     EXPECT_GT((a - m.vertices).cwiseAbs().maxCoeff(), 1e-3) << round;
   }
 }
 
-TEST(LaplaceDeformation, ReweightedPlanesMakeAOneSidedConstraint) {
+TEST_P(LaplaceSolvers, ReweightedPlanesMakeAOneSidedConstraint) {
   // Planes through points 5 cm inside the sphere: weight 1 everywhere pulls all in; the
   // caller zeroes the weight of the planes whose point is already inside and re-solves.
   const Mesh m = noisySphere(3);
   const int V = static_cast<int>(m.vertices.rows());
-  LaplaceDeformation deform(V, m.triangles);
+  LaplaceDeformation deform(V, m.triangles, {}, withSolver());
   deform.setReference(m.vertices);
   LaplaceConstraints c;
   for (int i = 0; i < 4; ++i) {
@@ -455,6 +475,91 @@ TEST(LaplaceDeformation, ReweightedPlanesMakeAOneSidedConstraint) {
   ASSERT_TRUE(deform.solve(c, out));
   EXPECT_NEAR(deform.planeResiduals()[0], 0.0, 1e-3);
   EXPECT_LT(deform.planeResiduals()[1], -0.03);  // left where it was, inside
+}
+
+// A rim like the bench's on a sphere of radius 0.3 m: planes 1 cm inside at the vertices
+// nearest z = 0 (normals across the z view), rays pulling vertices near the poles 2 cm
+// along x; weights 100.
+LaplaceConstraints rimConstraints(const Mesh& m, int planes, double shift_x = 0.02) {
+  const int V = static_cast<int>(m.vertices.rows());
+  std::vector<int> order(V);
+  for (int i = 0; i < V; ++i) order[i] = i;
+  std::sort(order.begin(), order.end(),
+            [&](int a, int b) { return std::abs(m.vertices(a, 2)) < std::abs(m.vertices(b, 2)); });
+  LaplaceConstraints c;
+  for (int k = 0; k < planes; ++k) {
+    const int i = order[k];
+    Eigen::Vector3d n = m.vertices.row(i).transpose();
+    n.z() = 0;
+    n.normalize();
+    c.addPlane(i, m.vertices.row(i).transpose() - 0.01 * n, n, 100.0);
+  }
+  for (int k = 0; k < 6; ++k) {
+    const int i = order[V - 1 - 5 * k];
+    const Eigen::Vector3d origin = m.vertices.row(i).transpose() + Eigen::Vector3d(shift_x, 0, -5);
+    c.addRay(i, ViewRay{origin, Eigen::Vector3d::UnitZ()}, 100.0);
+  }
+  return c;
+}
+
+// The default tolerance (1e-3) against kExact: a few tenths of a millimetre is what the
+// fitter needs (it projects the result onto the statistical model afterwards); the
+// deformation itself is about 1-2 cm here, so the bound is not met by doing nothing.
+TEST(LaplaceDeformation, FastSolverMatchesExactAtDefaultTolerance) {
+  const Mesh m = icosphere(8, 0.3);
+  const int V = static_cast<int>(m.vertices.rows());
+  const LaplaceConstraints c = rimConstraints(m, 120);
+  LaplaceDeformationOptions exact_options;
+  exact_options.solver = LaplaceSolver::kExact;
+  LaplaceDeformation exact(V, m.triangles, {}, exact_options);
+  LaplaceDeformation fast(V, m.triangles);
+  EXPECT_EQ(fast.options().solver, LaplaceSolver::kFast);  // the default
+  Vertices a, b;
+  ASSERT_TRUE(exact.solve(m.vertices, c, a));
+  ASSERT_TRUE(fast.solve(m.vertices, c, b));
+  EXPECT_GT((a - m.vertices).rowwise().norm().maxCoeff(), 0.01);
+  EXPECT_LT((a - b).rowwise().norm().maxCoeff(), 3e-4);
+  const LaplaceSolveStats& s = fast.lastSolveStats();
+  EXPECT_TRUE(s.converged);
+  EXPECT_TRUE(s.refactored);
+  EXPECT_GT(s.iterations, 1);
+  EXPECT_LE(s.relative_residual, 1e-3);
+  EXPECT_GT(fast.factorNonZeros(), V);
+  EXPECT_LT(fast.factorNonZeros(), exact.factorNonZeros());
+
+  // Same reference again: S is not refactored.
+  ASSERT_TRUE(fast.solve(c, b));
+  EXPECT_FALSE(fast.lastSolveStats().refactored);
+  // The iteration cap: stops there, says so, still returns its iterate.
+  LaplaceDeformationOptions capped;
+  capped.fast_max_iterations = 2;
+  fast.setOptions(capped);
+  ASSERT_TRUE(fast.solve(c, b));
+  EXPECT_EQ(fast.lastSolveStats().iterations, 2);
+  EXPECT_FALSE(fast.lastSolveStats().converged);
+  EXPECT_GT(fast.lastSolveStats().relative_residual, 1e-3);
+}
+
+TEST(LaplaceDeformation, WarmStartNeedsFewerIterations) {
+  const Mesh m = icosphere(6, 0.3);
+  const int V = static_cast<int>(m.vertices.rows());
+  LaplaceDeformationOptions warm_options;
+  warm_options.warm_start = true;
+  LaplaceDeformation warm(V, m.triangles, {}, warm_options), cold(V, m.triangles);
+  warm.setReference(m.vertices);
+  cold.setReference(m.vertices);
+  Vertices a, b;
+  ASSERT_TRUE(warm.solve(rimConstraints(m, 80, 0.02), a));
+  // The next "frame": the rays moved 1 mm.
+  const LaplaceConstraints next = rimConstraints(m, 80, 0.021);
+  ASSERT_TRUE(warm.solve(next, a));
+  ASSERT_TRUE(cold.solve(next, b));
+  EXPECT_TRUE(warm.lastSolveStats().converged);
+  EXPECT_LT(warm.lastSolveStats().iterations, cold.lastSolveStats().iterations);
+  EXPECT_LT((a - b).rowwise().norm().maxCoeff(), 3e-4);
+  // The same constraints again: the start already meets the tolerance.
+  ASSERT_TRUE(warm.solve(next, a));
+  EXPECT_EQ(warm.lastSolveStats().iterations, 0);
 }
 
 TEST(LaplaceDeformation, BadInputThrowsNamingTheConstraintAndField) {
@@ -508,6 +613,12 @@ TEST(LaplaceDeformation, BadInputThrowsNamingTheConstraintAndField) {
   LaplaceDeformationOptions opt;
   opt.anchor_weight = 0.0;
   EXPECT_ERROR_HAS(opt.Check(), "anchor_weight");
+  opt = {};
+  opt.fast_tolerance = 1.0;
+  EXPECT_ERROR_HAS(opt.Check(), "fast_tolerance");
+  opt = {};
+  opt.fast_max_iterations = 0;
+  EXPECT_ERROR_HAS(opt.Check(), "fast_max_iterations");
   opt = {};
   opt.ray_weight = -1;
   EXPECT_ERROR_HAS(LaplaceDeformation(V, m.triangles, {}, opt), "ray_weight");
