@@ -44,6 +44,10 @@ void LaplaceDeformationOptions::Check() const {
     throw Error("LaplaceDeformationOptions: fast_tolerance = " + std::to_string(fast_tolerance) +
                 " must be in (0, 1)");
   }
+  if (fast_coarse_size < 0) {
+    throw Error("LaplaceDeformationOptions: fast_coarse_size = " +
+                std::to_string(fast_coarse_size) + " must be >= 0");
+  }
   if (fast_max_iterations < 1) {
     throw Error("LaplaceDeformationOptions: fast_max_iterations = " +
                 std::to_string(fast_max_iterations) + " must be >= 1");
@@ -165,6 +169,20 @@ struct LaplaceDeformation::Impl {
   };
   std::vector<FastTerm> fast_terms;
   bool have_previous = false;  // cg_x holds the last kFast solution
+  // The coarse space Z = Phi (x) I3: Phi (#V x r) in CSR over vertices; PSP = Phi^T S Phi;
+  // E = Z^T A Z (3r x 3r, unknown 3 s + a), factored per solve.
+  int coarse_r = 0;
+  std::vector<int> phi_start, phi_seed;
+  std::vector<double> phi_val;
+  Eigen::MatrixXd psp, coarse_e;
+  Eigen::LLT<Eigen::MatrixXd> coarse_llt;
+  Eigen::VectorXd coarse_v, seed_distance, coarse_g;
+  Block3 cg_t, cg_y, cg_w;
+  std::vector<int> touched;
+  void buildCoarse();
+  void factorCoarse(const LaplaceConstraints& c);
+  // Y = Z E^-1 Z^T R.
+  void applyQ(const Block3& R, Block3& Y);
   LaplaceSolveStats stats;
   Vertices reference, lap_rhs, delta;  // v0; L^T delta (without w_L); delta = L v0
   std::vector<double> ray_residuals, plane_residuals;
@@ -613,6 +631,109 @@ void LaplaceDeformation::Impl::factorS() {
   }
   s_llt.factorize(S);
   s_factored = s_llt.info() == Eigen::Success;
+  buildCoarse();
+}
+
+void LaplaceDeformation::Impl::buildCoarse() {
+  const int r = std::min(options.fast_coarse_size, V);
+  coarse_r = r;
+  if (r == 0) return;
+  // Farthest-point seeds on the reference; h = the largest distance to the nearest seed.
+  std::vector<int> seeds;
+  seeds.reserve(r);
+  seeds.push_back(0);
+  seed_distance = (reference.rowwise() - reference.row(0)).rowwise().norm();
+  while (static_cast<int>(seeds.size()) < r) {
+    int next = 0;
+    seed_distance.maxCoeff(&next);
+    seeds.push_back(next);
+    seed_distance =
+        seed_distance.cwiseMin((reference.rowwise() - reference.row(next)).rowwise().norm());
+  }
+  const double h = std::max(seed_distance.maxCoeff(), 1e-12);
+  // Gaussian weights exp(-d^2 / h^2), cut at d = 2h, normalised per vertex (each vertex is
+  // within h of a seed, so its row is never empty).
+  phi_start.assign(V + 1, 0);
+  phi_seed.clear();
+  phi_val.clear();
+  for (int i = 0; i < V; ++i) {
+    const size_t begin = phi_val.size();
+    double sum = 0.0;
+    for (int s = 0; s < r; ++s) {
+      const double d2 = (reference.row(i) - reference.row(seeds[s])).squaredNorm() / (h * h);
+      if (d2 >= 4.0) continue;
+      phi_seed.push_back(s);
+      phi_val.push_back(std::exp(-d2));
+      sum += phi_val.back();
+    }
+    for (size_t e = begin; e < phi_val.size(); ++e) phi_val[e] /= sum;
+    phi_start[i + 1] = static_cast<int>(phi_val.size());
+  }
+  // Phi^T S Phi.
+  psp.setZero(r, r);
+  const double* s = S.valuePtr();
+  for (int i = 0; i < V; ++i) {
+    for (int e = b_start[i]; e < b_start[i + 1]; ++e) {
+      const int j = b_col[e];
+      for (int a = phi_start[i]; a < phi_start[i + 1]; ++a) {
+        const double f = phi_val[a] * s[e];
+        for (int b = phi_start[j]; b < phi_start[j + 1]; ++b) {
+          psp(phi_seed[a], phi_seed[b]) += f * phi_val[b];
+        }
+      }
+    }
+  }
+  coarse_e.resize(3 * r, 3 * r);
+  coarse_v.resize(3 * r);
+  coarse_g.setZero(r);
+  cg_t.resize(V, 3);
+  cg_y.resize(V, 3);
+  cg_w.resize(V, 3);
+}
+
+void LaplaceDeformation::Impl::factorCoarse(const LaplaceConstraints& c) {
+  const int r = coarse_r;
+  coarse_e.setZero();
+  for (int t = 0; t < r; ++t) {
+    for (int s = 0; s < r; ++s) {
+      for (int a = 0; a < 3; ++a) coarse_e(3 * s + a, 3 * t + a) = psp(s, t);
+    }
+  }
+  // A constrained point p = sum_a u_a x_a = sum_s g_s Y_s adds g g^T (x) M.
+  for (const FastTerm& term : fast_terms) {
+    touched.clear();
+    for (int e = term.begin; e < term.end; ++e) {
+      const int i = c.vertices_[e];
+      for (int k = phi_start[i]; k < phi_start[i + 1]; ++k) {
+        if (coarse_g[phi_seed[k]] == 0.0) touched.push_back(phi_seed[k]);
+        coarse_g[phi_seed[k]] += c.point_weights_[e] * phi_val[k];
+      }
+    }
+    for (int s : touched) {
+      for (int t : touched) {
+        coarse_e.block<3, 3>(3 * s, 3 * t) += (coarse_g[s] * coarse_g[t]) * term.M;
+      }
+    }
+    for (int s : touched) coarse_g[s] = 0.0;
+  }
+  coarse_llt.compute(coarse_e);
+}
+
+void LaplaceDeformation::Impl::applyQ(const Block3& R, Block3& Y) {
+  coarse_v.setZero();
+  for (int i = 0; i < V; ++i) {
+    for (int k = phi_start[i]; k < phi_start[i + 1]; ++k) {
+      coarse_v.segment<3>(3 * phi_seed[k]) += phi_val[k] * R.row(i).transpose();
+    }
+  }
+  coarse_llt.solveInPlace(coarse_v);
+  for (int i = 0; i < V; ++i) {
+    Eigen::RowVector3d y = Eigen::RowVector3d::Zero();
+    for (int k = phi_start[i]; k < phi_start[i + 1]; ++k) {
+      y += phi_val[k] * coarse_v.segment<3>(3 * phi_seed[k]).transpose();
+    }
+    Y.row(i) = y;
+  }
 }
 
 void LaplaceDeformation::Impl::applyA(const LaplaceConstraints& c, const Block3& X,
@@ -657,6 +778,28 @@ bool LaplaceDeformation::Impl::solveFast(const LaplaceConstraints& c) {
   };
   gather(c.rays_, true, options.ray_weight);
   gather(c.planes_, false, options.plane_weight);
+  if (coarse_r != std::min(options.fast_coarse_size, V)) buildCoarse();
+  const bool coarse = coarse_r > 0;
+  if (coarse) {
+    factorCoarse(c);
+    if (coarse_llt.info() != Eigen::Success) return false;
+  }
+  // z = M^-1 r: the balancing (two-level) preconditioner with Q = Z E^-1 Z^T and the
+  // scalar T = S (x) I3, M^-1 = Q + (I - Q A) T^-1 (I - A Q): symmetric positive definite,
+  // exact on the coarse space; without it plain T^-1.
+  auto precondition = [&]() {
+    if (!coarse) {
+      cg_z = s_llt.solve(cg_r);
+      return;
+    }
+    applyQ(cg_r, cg_w);  // q
+    applyA(c, cg_w, cg_t);
+    cg_t = cg_r - cg_t;
+    cg_y = s_llt.solve(cg_t);
+    applyA(c, cg_y, cg_t);
+    applyQ(cg_t, cg_z);
+    cg_z = cg_w + cg_y - cg_z;
+  };
 
   // The tolerance's scale: the residual at the reference (v0 solves E without constraints).
   cg_x = reference;
@@ -673,7 +816,7 @@ bool LaplaceDeformation::Impl::solveFast(const LaplaceConstraints& c) {
   const double target = options.fast_tolerance * scale;
   int it = 0;
   if (r_norm > target) {
-    cg_z = s_llt.solve(cg_r);
+    precondition();
     cg_p = cg_z;
     double rz = (cg_r.array() * cg_z.array()).sum();
     for (it = 1; it <= options.fast_max_iterations; ++it) {
@@ -685,7 +828,7 @@ bool LaplaceDeformation::Impl::solveFast(const LaplaceConstraints& c) {
       cg_r -= alpha * cg_q;
       r_norm = cg_r.norm();
       if (r_norm <= target || it == options.fast_max_iterations) break;
-      cg_z = s_llt.solve(cg_r);
+      precondition();
       const double rz_next = (cg_r.array() * cg_z.array()).sum();
       cg_p = cg_z + (rz_next / rz) * cg_p;
       rz = rz_next;

@@ -71,10 +71,16 @@ struct LaplaceDeformationOptions {
   LaplaceSolver solver = LaplaceSolver::kFast;
   // kFast: stop once |b - A v| <= fast_tolerance |b - A v0| (v0 the reference, so the
   // measure does not depend on the start), in (0, 1); at most fast_max_iterations >= 1.
-  // On the bench sphere (4002 vertices, 300 planes at weight 100) 1e-3 leaves about
-  // 0.1-0.3 mm of difference to kExact (tests/tracker/laplace_deformation_test.cc).
-  double fast_tolerance = 1e-3;
+  // On the bench sphere (4002 vertices, 300-600 planes at weight 100) 2e-4 leaves about
+  // 0.1-0.3 mm of difference to kExact (bench/laplace_bench.cc reports it).
+  double fast_tolerance = 2e-4;
   int fast_max_iterations = 200;
+  // kFast: size of the coarse space that deflates the smooth modes the scalar
+  // preconditioner misses (it ignores the constraints): this many seed vertices (farthest-
+  // point sampling of the reference) with Gaussian partition-of-unity weights, times x, y,
+  // z; their 3r x 3r Galerkin system includes the constraints and is factored densely per
+  // solve (r = 150: 30 MFlop). Cuts the iterations about 3x on the bench; 0 turns it off.
+  int fast_coarse_size = 150;
   // kFast: start from the previous solve's result (same vertex count) instead of v0:
   // fewer iterations when consecutive solves differ little (tracking frame to frame).
   bool warm_start = false;

@@ -502,7 +502,7 @@ LaplaceConstraints rimConstraints(const Mesh& m, int planes, double shift_x = 0.
   return c;
 }
 
-// The default tolerance (1e-3) against kExact: a few tenths of a millimetre is what the
+// The default tolerance (2e-4) against kExact: a few tenths of a millimetre is what the
 // fitter needs (it projects the result onto the statistical model afterwards); the
 // deformation itself is about 1-2 cm here, so the bound is not met by doing nothing.
 TEST(LaplaceDeformation, FastSolverMatchesExactAtDefaultTolerance) {
@@ -523,7 +523,7 @@ TEST(LaplaceDeformation, FastSolverMatchesExactAtDefaultTolerance) {
   EXPECT_TRUE(s.converged);
   EXPECT_TRUE(s.refactored);
   EXPECT_GT(s.iterations, 1);
-  EXPECT_LE(s.relative_residual, 1e-3);
+  EXPECT_LE(s.relative_residual, 2e-4);
   EXPECT_GT(fast.factorNonZeros(), V);
   EXPECT_LT(fast.factorNonZeros(), exact.factorNonZeros());
 
@@ -537,7 +537,7 @@ TEST(LaplaceDeformation, FastSolverMatchesExactAtDefaultTolerance) {
   ASSERT_TRUE(fast.solve(c, b));
   EXPECT_EQ(fast.lastSolveStats().iterations, 2);
   EXPECT_FALSE(fast.lastSolveStats().converged);
-  EXPECT_GT(fast.lastSolveStats().relative_residual, 1e-3);
+  EXPECT_GT(fast.lastSolveStats().relative_residual, 2e-4);
 }
 
 TEST(LaplaceDeformation, WarmStartNeedsFewerIterations) {
