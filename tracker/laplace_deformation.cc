@@ -162,6 +162,21 @@ struct LaplaceDeformation::Impl {
   SparseMatrix S;
   Eigen::SimplicialLLT<SparseMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> s_llt;
   bool s_analyzed = false, s_factored = false;  // s_factored: for the current v0, weights
+  // T^-1 = S^-1 applied as K^-1 K^-1 / w_L with the 1-ring K = L + eps I, eps^2 = w_anchor
+  // / w_L: w_L K^2 = S + 2 eps w_L L, within a factor 2 of S (L is positive semi-
+  // definite), and K's factor is about 6x cheaper than S's (1-ring, not 2-ring). S's own
+  // factor is the fallback when K's fails (L indefinite: clamped degenerate triangles).
+  SparseMatrix K;
+  Eigen::SimplicialLLT<SparseMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> k_llt;
+  bool k_analyzed = false, use_k = false;
+  void applyT(const Block3& R, Block3& Z) {
+    if (use_k) {
+      Z = k_llt.solve(R);
+      Z = k_llt.solve(Z) / options.laplacian_weight;
+    } else {
+      Z = s_llt.solve(R);
+    }
+  }
   Block3 cg_b, cg_x, cg_r, cg_z, cg_p, cg_q;
   struct FastTerm {
     int begin, end;
@@ -620,17 +635,37 @@ bool LaplaceDeformation::Impl::solveExact(const LaplaceConstraints& constraints)
 void LaplaceDeformation::Impl::factorS() {
   const double wl = options.laplacian_weight, wa = options.anchor_weight;
   double* s = S.valuePtr();
+  // S's values are needed for A either way.
   for (int i = 0; i < V; ++i) {
     for (int e = b_start[i]; e < b_start[i + 1]; ++e) {
       s[e] = wl * ltl_value[b_block[e]] + (b_col[e] == i ? wa : 0.0);
     }
   }
-  if (!s_analyzed) {
-    s_llt.analyzePattern(S);
-    s_analyzed = true;
+  if (K.nonZeros() == 0) {
+    K = SparseMatrix(V, V);
+    K.resizeNonZeros(l_start[V]);
+    std::copy(l_start.begin(), l_start.end(), K.outerIndexPtr());
+    std::copy(l_col.begin(), l_col.end(), K.innerIndexPtr());
   }
-  s_llt.factorize(S);
-  s_factored = s_llt.info() == Eigen::Success;
+  std::copy(l_val.begin(), l_val.end(), K.valuePtr());
+  const double eps = std::sqrt(wa / wl);
+  for (int i = 0; i < V; ++i) K.valuePtr()[l_diag[i]] += eps;
+  if (!k_analyzed) {
+    k_llt.analyzePattern(K);
+    k_analyzed = true;
+  }
+  k_llt.factorize(K);
+  use_k = k_llt.info() == Eigen::Success;
+  if (use_k) {
+    s_factored = true;
+  } else {
+    if (!s_analyzed) {
+      s_llt.analyzePattern(S);
+      s_analyzed = true;
+    }
+    s_llt.factorize(S);
+    s_factored = s_llt.info() == Eigen::Success;
+  }
   buildCoarse();
 }
 
@@ -789,13 +824,13 @@ bool LaplaceDeformation::Impl::solveFast(const LaplaceConstraints& c) {
   // exact on the coarse space; without it plain T^-1.
   auto precondition = [&]() {
     if (!coarse) {
-      cg_z = s_llt.solve(cg_r);
+      applyT(cg_r, cg_z);
       return;
     }
     applyQ(cg_r, cg_w);  // q
     applyA(c, cg_w, cg_t);
     cg_t = cg_r - cg_t;
-    cg_y = s_llt.solve(cg_t);
+    applyT(cg_t, cg_y);
     applyA(c, cg_y, cg_t);
     applyQ(cg_t, cg_z);
     cg_z = cg_w + cg_y - cg_z;
@@ -912,7 +947,9 @@ long LaplaceDeformation::factorNonZeros() const {
   if (m.options.solver == LaplaceSolver::kExact) {
     return static_cast<long>(m.llt.matrixU().nestedExpression().nonZeros());
   }
-  return m.s_factored ? static_cast<long>(m.s_llt.matrixL().nestedExpression().nonZeros()) : 0;
+  if (!m.s_factored) return 0;
+  return static_cast<long>(m.use_k ? m.k_llt.matrixL().nestedExpression().nonZeros()
+                                   : m.s_llt.matrixL().nestedExpression().nonZeros());
 }
 const LaplaceSolveStats& LaplaceDeformation::lastSolveStats() const { return impl_->stats; }
 

@@ -24,15 +24,15 @@
 //
 // E is quadratic with a positive definite Hessian (w_anchor > 0), so its minimiser solves
 // one sparse symmetric system in the 3#V unknowns (x, y, z couple through the
-// constraints). Its sparsity is fixed at construction: 3x3 blocks on the pattern of
+// constraints). For kExact its sparsity is fixed at construction: 3x3 blocks on the pattern of
 // L^T L (the 2-ring of each vertex), plus the pairs of vertices of every multi-vertex
 // point declared to the constructor. The ordering and symbolic factorisation are done
 // once; a solve assembles, factors numerically and back-substitutes, reusing its
 // buffers (Eigen's SimplicialLLT still allocates its small per-factorisation scratch).
-// Cost (bench/laplace_bench.cc, one core of the build machine, Eigen's simplicial LL^T):
-// per solve 7 ms CPU at 252 vertices, 0.11 s at 1000, 2 s at 4000 vertices: the 2-ring
-// pattern's fill in the 3#V unknowns makes the factor 3.9M nonzeros there, far from a
-// per-frame budget at tracking resolution (see the report of the fit-laplace branch).
+// Cost of kExact (bench/laplace_bench.cc, one core, Eigen's simplicial LL^T): per solve
+// 7 ms CPU at 252 vertices, 0.11 s at 1000, 2 s at 4000 vertices: the 2-ring pattern's
+// fill in the 3#V unknowns makes the factor 3.9M nonzeros there. kFast (the default,
+// below) iterates on the same system instead: ~25x faster at 4000 vertices.
 #pragma once
 
 #include <Eigen/Core>
@@ -49,10 +49,16 @@ namespace embody {
 // How solve() finds the minimiser of E.
 //   kExact: sparse Cholesky of the coupled 3#V system (2-ring pattern, x, y, z coupled by
 //     the constraints), factored numerically on every solve: exact, ~2 s at 4000 vertices.
-//   kFast: conjugate gradients on the same system, preconditioned by S^-1 (x) I3 with the
-//     scalar S = w_L L^T L + w_anchor I (#V unknowns, the same for x, y and z, factored
-//     once per reference or weight change). Stops at a relative residual (options) or an
-//     iteration cap; lastSolveStats() says which. Converges to kExact's minimiser.
+//   kFast: conjugate gradients on the same system (the same minimiser, to a tolerance).
+//     Preconditioner: two-level (balancing), the scalar S = w_L L^T L + w_anchor I (#V
+//     unknowns, the same for x, y and z) applied through the 1-ring factor of
+//     K = L + sqrt(w_anchor / w_L) I (S's own factor if K's fails), factored once per
+//     reference or weight change, plus a coarse space of fast_coarse_size smooth
+//     functions x 3 whose small dense system includes the constraints (the scalar part
+//     ignores them; they are what makes plain S^-1 slow: 45-100 iterations instead of
+//     14-17). Stops at a relative residual or an iteration cap; lastSolveStats() says.
+//     Bench (4002 vertices, 300-600 planes, 10 rays, one core): 70-90 ms CPU per
+//     setReference + solve, 0.14-0.2 mm from kExact at the default tolerance.
 enum class LaplaceSolver { kExact, kFast };
 
 // What the last solve() did (kFast; kExact reports 0 iterations, converged).
