@@ -527,6 +527,16 @@ TEST(LaplaceDeformation, FastSolverMatchesExactAtDefaultTolerance) {
   EXPECT_GT(fast.factorNonZeros(), V);
   EXPECT_LT(fast.factorNonZeros(), exact.factorNonZeros());
 
+  // Without the coarse space (plain S^-1 (x) I3): the same minimiser, more iterations.
+  LaplaceDeformationOptions one_level;
+  one_level.fast_coarse_size = 0;
+  LaplaceDeformation plain(V, m.triangles, {}, one_level);
+  Vertices p;
+  ASSERT_TRUE(plain.solve(m.vertices, c, p));
+  EXPECT_TRUE(plain.lastSolveStats().converged);
+  EXPECT_GT(plain.lastSolveStats().iterations, s.iterations);
+  EXPECT_LT((a - p).rowwise().norm().maxCoeff(), 3e-4);
+
   // Same reference again: S is not refactored.
   ASSERT_TRUE(fast.solve(c, b));
   EXPECT_FALSE(fast.lastSolveStats().refactored);
@@ -619,6 +629,9 @@ TEST(LaplaceDeformation, BadInputThrowsNamingTheConstraintAndField) {
   opt = {};
   opt.fast_max_iterations = 0;
   EXPECT_ERROR_HAS(opt.Check(), "fast_max_iterations");
+  opt = {};
+  opt.fast_coarse_size = -1;
+  EXPECT_ERROR_HAS(opt.Check(), "fast_coarse_size");
   opt = {};
   opt.ray_weight = -1;
   EXPECT_ERROR_HAS(LaplaceDeformation(V, m.triangles, {}, opt), "ray_weight");
