@@ -24,15 +24,15 @@
 //
 // E is quadratic with a positive definite Hessian (w_anchor > 0), so its minimiser solves
 // one sparse symmetric system in the 3#V unknowns (x, y, z couple through the
-// constraints). Its sparsity is fixed at construction: 3x3 blocks on the pattern of
+// constraints). For kExact its sparsity is fixed at construction: 3x3 blocks on the pattern of
 // L^T L (the 2-ring of each vertex), plus the pairs of vertices of every multi-vertex
 // point declared to the constructor. The ordering and symbolic factorisation are done
 // once; a solve assembles, factors numerically and back-substitutes, reusing its
 // buffers (Eigen's SimplicialLLT still allocates its small per-factorisation scratch).
-// Cost (bench/laplace_bench.cc, one core of the build machine, Eigen's simplicial LL^T):
-// per solve 7 ms CPU at 252 vertices, 0.11 s at 1000, 2 s at 4000 vertices: the 2-ring
-// pattern's fill in the 3#V unknowns makes the factor 3.9M nonzeros there, far from a
-// per-frame budget at tracking resolution (see the report of the fit-laplace branch).
+// Cost of kExact (bench/laplace_bench.cc, one core, Eigen's simplicial LL^T): per solve
+// 7 ms CPU at 252 vertices, 0.11 s at 1000, 2 s at 4000 vertices: the 2-ring pattern's
+// fill in the 3#V unknowns makes the factor 3.9M nonzeros there. kFast (the default,
+// below) iterates on the same system instead: ~25x faster at 4000 vertices.
 #pragma once
 
 #include <Eigen/Core>
@@ -46,11 +46,50 @@
 
 namespace embody {
 
+// How solve() finds the minimiser of E.
+//   kExact: sparse Cholesky of the coupled 3#V system (2-ring pattern, x, y, z coupled by
+//     the constraints), factored numerically on every solve: exact, ~2 s at 4000 vertices.
+//   kFast: conjugate gradients on the same system (the same minimiser, to a tolerance).
+//     Preconditioner: two-level (balancing), the scalar S = w_L L^T L + w_anchor I (#V
+//     unknowns, the same for x, y and z) applied through the 1-ring factor of
+//     K = L + sqrt(w_anchor / w_L) I (S's own factor if K's fails), factored once per
+//     reference or weight change, plus a coarse space of fast_coarse_size smooth
+//     functions x 3 whose small dense system includes the constraints (the scalar part
+//     ignores them; they are what makes plain S^-1 slow: 45-100 iterations instead of
+//     14-17). Stops at a relative residual or an iteration cap; lastSolveStats() says.
+//     Bench (4002 vertices, 300-600 planes, 10 rays, one core): 70-90 ms CPU per
+//     setReference + solve, 0.14-0.2 mm from kExact at the default tolerance.
+enum class LaplaceSolver { kExact, kFast };
+
+// What the last solve() did (kFast; kExact reports 0 iterations, converged).
+struct LaplaceSolveStats {
+  int iterations = 0;              // conjugate-gradient iterations
+  double relative_residual = 0.0;  // |b - A v| / |b - A v0| at the end (2-norms)
+  bool converged = true;           // relative_residual <= fast_tolerance
+  bool refactored = false;         // the scalar S was factored in this solve
+};
+
 struct LaplaceDeformationOptions {
   double laplacian_weight = 1.0;  // w_L, > 0 (dimensionless: L's cotangents are)
   double anchor_weight = 1e-6;    // w_anchor, > 0: small, only fixes the null space
   double ray_weight = 1.0;        // w_ray, >= 0, times each ray's own weight
   double plane_weight = 1.0;      // w_plane, >= 0, times each plane's own weight
+  LaplaceSolver solver = LaplaceSolver::kFast;
+  // kFast: stop once |b - A v| <= fast_tolerance |b - A v0| (v0 the reference, so the
+  // measure does not depend on the start), in (0, 1); at most fast_max_iterations >= 1.
+  // On the bench sphere (4002 vertices, 300-600 planes at weight 100) 2e-4 leaves about
+  // 0.1-0.3 mm of difference to kExact (bench/laplace_bench.cc reports it).
+  double fast_tolerance = 2e-4;
+  int fast_max_iterations = 200;
+  // kFast: size of the coarse space that deflates the smooth modes the scalar
+  // preconditioner misses (it ignores the constraints): this many seed vertices (farthest-
+  // point sampling of the reference) with Gaussian partition-of-unity weights, times x, y,
+  // z; their 3r x 3r Galerkin system includes the constraints and is factored densely per
+  // solve (r = 150: 30 MFlop). Cuts the iterations about 3x on the bench; 0 turns it off.
+  int fast_coarse_size = 150;
+  // kFast: start from the previous solve's result (same vertex count) instead of v0:
+  // fewer iterations when consecutive solves differ little (tracking frame to frame).
+  bool warm_start = false;
   // Throws embody::Error naming the field that is not finite or out of range.
   void Check() const;
 };
@@ -139,11 +178,14 @@ class LaplaceDeformation {
   // setReference).
   const Eigen::SparseMatrix<double>& laplacian() const;
   const LaplaceDeformationOptions& options() const;
-  // New weights for the next solves (the pattern does not depend on them). Check()s.
+  // New weights or solver for the next solves (the pattern does not depend on them; a
+  // switch to kExact does its symbolic factorisation here). Check()s.
   void setOptions(const LaplaceDeformationOptions& options);
   int vertexCount() const;
-  // Nonzeros of the factor (symbolic, fixed at construction): the per-solve cost's scale.
+  // Nonzeros of the factor of the current solver: kExact the 3#V system's (symbolic,
+  // fixed at construction), kFast the scalar S's (0 before its first factorisation).
   long factorNonZeros() const;
+  const LaplaceSolveStats& lastSolveStats() const;
 
  private:
   struct Impl;
