@@ -134,15 +134,19 @@ Command addFitCommand(CLI::App& app) {
               throw Error("no model at " + args->model + " (scripts/setup.sh builds the default)");
             }
             const BilinearModel model = BilinearModel::load(args->model);
-            if (input.resolvedScale() != ScaleReference::kNone) {
-              std::fprintf(stderr,
-                           "embody fit: warning: the %s scale reference is read but not applied "
-                           "yet; the size comes from the model's prior\n",
-                           scaleReferenceName(input.resolvedScale()));
-            }
             ImageFitOptions options = args->options;
             options.use_silhouette = !args->markers_only;
             if (args->orthographic) options.orthographic_iterations = options.max_iterations;
+            const ScaleReference asked = input.resolvedScale();
+            if (asked == ScaleReference::kPersonHeight) {
+              options.scale = asked;
+              options.person_height_m = *input.person_height_m;
+            } else if (asked != ScaleReference::kNone) {
+              std::fprintf(stderr,
+                           "embody fit: warning: the %s scale reference is read but not applied "
+                           "yet; the size comes from the model's prior\n",
+                           scaleReferenceName(asked));
+            }
             ImageFitter fitter(model);
             ProgressBar progress(!args->quiet);
             const ImageFitResult result =
@@ -155,9 +159,10 @@ Command addFitCommand(CLI::App& app) {
             report["model"] = args->model;
             report["converged"] = result.converged;
             report["seconds"] = result.seconds;
-            // Scale references other than none are not applied yet: say so.
-            report["scale_reference"] = "none";
-            report["scale_note"] = "size from the model's prior (unscaled)";
+            report["scale_reference"] = scaleReferenceName(result.scale);
+            if (result.scale == ScaleReference::kNone) {
+              report["scale_note"] = "size from the model's prior (unscaled)";
+            }
             report["shape"] = toVector(result.x.x);
             if (result.measurements) {
               const BodyMeasurements& m = *result.measurements;
@@ -205,8 +210,10 @@ Command addFitCommand(CLI::App& app) {
             }
             std::ofstream(out / "report.json") << report.dump(2) << '\n';
             if (result.measurements) {
-              std::printf("height %.3f m, weight %.1f kg (unscaled: the model's prior), ",
-                          result.measurements->height_m, result.measurements->weight_kg);
+              std::printf("height %.3f m, weight %.1f kg (scale: %s), ",
+                          result.measurements->height_m, result.measurements->weight_kg,
+                          result.scale == ScaleReference::kNone ? "none, the model's prior"
+                                                                : scaleReferenceName(result.scale));
             }
             std::printf("IoU %.3f, %zu iterations, %.2f s -> %s\n",
                         result.images.empty() ? 0.0 : result.images[0].iou,

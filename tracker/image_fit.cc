@@ -90,6 +90,11 @@ void ImageFitOptions::Check() const {
           "silhouette_weight must be >= 0");
   require(shape_prior_weight >= 0 && std::isfinite(shape_prior_weight),
           "shape_prior_weight must be >= 0");
+  require(scale == ScaleReference::kNone || scale == ScaleReference::kPersonHeight,
+          "scale: only \"none\" and \"person_height\" are applied so far");
+  require(
+      scale != ScaleReference::kPersonHeight || (person_height_m > 0.5 && person_height_m < 2.8),
+      "person_height_m must be a stature in metres, within (0.5, 2.8)");
   laplace.Check();
   correspondences.Check();
   model_silhouette.Check();
@@ -109,6 +114,12 @@ struct ImageFitter::Impl {
   std::vector<Eigen::Vector2d> pixels;
   std::vector<double> weights;
   Vertices mean_body;
+
+  // The regressed stature is affine in x, h(x) = a . x + b: a heavily weighted row
+  // w (a . x + b - height)^2 added to the shape evidence holds it at `height`.
+  void holdHeight(double height_m);
+  Eigen::VectorXd height_gradient;
+  double height_at_mean = 0;
 
   void prepareImage(ImageState& s, const FitImage& image, int index, const ImageFitOptions& o);
   void startOrthographic(ImageState& s, const ImageFitOptions& o);
@@ -293,6 +304,24 @@ void ImageFitter::Impl::measure(ImageState& s, const ImageFitOptions& o, double&
   s.out.iou = silhouetteIoU(model_mask, s.input->mask, s.input->valid_region);
 }
 
+void ImageFitter::Impl::holdHeight(double height_m) {
+  const int ks = model.shapeComponentCount();
+  if (height_gradient.size() != ks) {
+    ShapeCoefficients x = model.meanShape();
+    height_at_mean = model.predictMeasurements(x).height_m;
+    height_gradient.resize(ks);
+    for (int c = 0; c < ks; ++c) {
+      x.x(c) = 1.0;
+      height_gradient(c) = model.predictMeasurements(x).height_m - height_at_mean;
+      x.x(c) = 0.0;
+    }
+  }
+  const double a2 = std::max(height_gradient.squaredNorm(), 1e-300);
+  const double w = 1e4 * std::max(1e-12, evidence.information.diagonal().mean()) / a2;
+  evidence.information.noalias() += w * height_gradient * height_gradient.transpose();
+  evidence.vector += w * (height_m - height_at_mean) * height_gradient;
+}
+
 ImageFitter::ImageFitter(const BilinearModel& model) : impl_(std::make_unique<Impl>(model)) {}
 ImageFitter::~ImageFitter() = default;
 
@@ -303,6 +332,9 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
   if (images.empty()) throw Error("ImageFitter::fit: no image");
   Impl& m = *impl_;
   const BilinearModel& model = m.model;
+  if (options.scale == ScaleReference::kPersonHeight && !model.hasMeasurementRegressor()) {
+    throw Error("ImageFitter::fit: the person's height needs a model with a measurement regressor");
+  }
   m.laplace.setOptions(options.laplace);
   ImageFitResult result;
   result.x = model.meanShape();
@@ -337,6 +369,7 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
     for (ImageState& s : states) {
       model.addShapeEvidence(s.deformed, s.out.y, result.x, m.workspace, m.evidence);
     }
+    if (options.scale == ScaleReference::kPersonHeight) m.holdHeight(options.person_height_m);
     result.x = model.solveShape(m.evidence, options.shape_prior_weight);
     double marker_sq = 0, silhouette_sq = 0, iou_sum = 0;
     int marker_n = 0, silhouette_n = 0;
@@ -380,6 +413,7 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
   for (ImageState& s : states) result.images.push_back(std::move(s.out));
   model.synthesize(result.x, model.restPose(), m.workspace, result.rest_mesh);
   if (model.hasMeasurementRegressor()) result.measurements = model.predictMeasurements(result.x);
+  result.scale = options.scale;
   result.seconds = secondsSince(start);
   return result;
 }

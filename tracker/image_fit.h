@@ -57,6 +57,10 @@ struct ImageFitOptions {
   // sum over all planes of an image is scaled to silhouette_weight times the markers').
   double marker_weight = 1.0;
   double silhouette_weight = 1.0;
+  // The scale reference (tracker/fit_input.h). kPersonHeight: the shape's regressed
+  // stature is held at person_height_m. kFloor, kCameraHeight: not applied yet (an error).
+  ScaleReference scale = ScaleReference::kNone;
+  double person_height_m = 0;  // metres, for kPersonHeight
   // The shape prior (BilinearModel::solveShape): 0 none.
   double shape_prior_weight = 1e-4;
   LaplaceDeformationOptions laplace;
@@ -102,6 +106,7 @@ struct ImageFitResult {
   bool converged = false;
   Vertices rest_mesh;                            // shape x in the rest pose, body frame
   std::optional<BodyMeasurements> measurements;  // from x, when the model has a regressor
+  ScaleReference scale = ScaleReference::kNone;  // the reference that fixed the size
   double seconds = 0;
 };
 

@@ -75,6 +75,40 @@ TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
   ASSERT_TRUE(result.measurements);
 }
 
+// With the person's stature given, the size is no longer the prior's: the fitted stature
+// is the given one and the rest mesh is right without rescaling.
+TEST(ImageFitTest, KnownHeightFixesTheSize) {
+  REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *defaultModel();
+  FitSceneOptions scene_options;
+  scene_options.yaw_rad = 0.2;
+  scene_options.seed = 3;
+  const FitScene scene = renderFitScene(model, scene_options);
+  const double true_height = model.predictMeasurements(scene.x).height_m;
+  ImageFitOptions options;
+  options.scale = ScaleReference::kPersonHeight;
+  options.person_height_m = true_height;
+  ImageFitter fitter(model);
+  const ImageFitResult result = fitter.fit({scene.image}, options);
+  ASSERT_TRUE(result.measurements);
+  EXPECT_EQ(result.scale, ScaleReference::kPersonHeight);
+  EXPECT_NEAR(result.measurements->height_m, true_height, 0.01);
+  BilinearModel::Workspace ws;
+  Vertices true_rest;
+  model.synthesize(scene.x, model.restPose(), ws, true_rest);
+  const double rest_mm = 1e3 * (result.rest_mesh - true_rest).rowwise().norm().mean();
+  std::cout << "known height: rest mesh " << rest_mm << " mm, weight "
+            << result.measurements->weight_kg << " kg (truth "
+            << model.predictMeasurements(scene.x).weight_kg << ")\n";
+  EXPECT_LT(rest_mm, 10.0);
+  EXPECT_GT(result.images[0].iou, 0.9);
+  options.person_height_m = 17.5;  // centimetres by mistake
+  EXPECT_ERROR_HAS(fitter.fit({scene.image}, options),
+                   "person_height_m must be a stature in metres");
+  options.scale = ScaleReference::kFloor;
+  EXPECT_ERROR_HAS(fitter.fit({scene.image}, options), "only \"none\" and \"person_height\"");
+}
+
 // A real photo (../shared/data/real/ryota.png, its mask, the anchors placed by hand in
 // tests/fit/data/ryota_markers.json): the fitted body covers the person.
 TEST(ImageFitTest, FitsARealPhoto) {
