@@ -15,9 +15,12 @@ void checkTag(const char* magic, uint32_t version, const FormatTag& tag, const s
     throw Error(what + (vowel ? ": not an " : ": not a ") + tag.name + " (magic is not " +
                 std::string(tag.magic, 8) + ")");
   }
-  if (version != tag.version) {
+  const uint32_t oldest = tag.oldest == 0 ? tag.version : tag.oldest;
+  if (version < oldest || version > tag.version) {
     throw Error(what + ": " + tag.name + " version " + std::to_string(version) +
-                ", this build reads version " + std::to_string(tag.version));
+                (oldest == tag.version ? ", this build reads version " + std::to_string(tag.version)
+                                       : ", this build reads versions " + std::to_string(oldest) +
+                                             " to " + std::to_string(tag.version)));
   }
 }
 
@@ -52,10 +55,11 @@ std::string ByteReader::getBytes(size_t n, const char* field) {
   return s;
 }
 
-void ByteReader::getTag(const FormatTag& tag) {
+uint32_t ByteReader::getTag(const FormatTag& tag) {
   const std::string magic = getBytes(8, "magic");
   const uint32_t version = get<uint32_t>("version");
   checkTag(magic.data(), version, tag, what_);
+  return version;
 }
 
 void writeTag(std::ostream& out, const FormatTag& tag) {
@@ -63,14 +67,16 @@ void writeTag(std::ostream& out, const FormatTag& tag) {
   writeU32(out, tag.version);
 }
 
-void readTag(std::istream& in, const FormatTag& tag, const std::string& what) {
+uint32_t readTag(std::istream& in, const FormatTag& tag, const std::string& what) {
   char magic[8];
   if (!in.read(magic, 8)) {
     throw Error(what + ": truncated " + tag.name + " (reading the magic)");
   }
   // A wrong magic is reported as such even when the version is also unreadable.
   if (std::memcmp(magic, tag.magic, 8) != 0) checkTag(magic, tag.version, tag, what);
-  checkTag(magic, readU32(in, what, tag.name, "the version"), tag, what);
+  const uint32_t version = readU32(in, what, tag.name, "the version");
+  checkTag(magic, version, tag, what);
+  return version;
 }
 
 void writeU32(std::ostream& out, uint32_t v) { out.write(reinterpret_cast<const char*>(&v), 4); }

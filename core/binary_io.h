@@ -17,11 +17,13 @@ static_assert(std::endian::native == std::endian::little,
 static_assert(sizeof(double) == 8 && sizeof(float) == 4);
 
 // A format's identity: `magic` is exactly 8 characters ("EMBODYDB"), `name` what an error
-// calls it ("embody database").
+// calls it ("embody database"). Readers accept versions oldest..version (oldest 0: only
+// `version`); writers write `version`.
 struct FormatTag {
   const char* magic;
   uint32_t version;
   const char* name;
+  uint32_t oldest = 0;
 };
 
 // FNV-1a, 64 bits, of n bytes.
@@ -66,10 +68,10 @@ class ByteReader {
     pos_ += n * sizeof(T);
   }
   std::string getBytes(size_t n, const char* field);
-  // Reads the magic and version and checks them against `tag`: throws embody::Error
-  // "<what>: not a(n) <name> (magic is not <magic>)" or "<what>: <name> version N, this
-  // build reads version M".
-  void getTag(const FormatTag& tag);
+  // Reads the magic and version and checks them against `tag`; returns the version. Throws
+  // embody::Error "<what>: not a(n) <name> (magic is not <magic>)" or "<what>: <name>
+  // version N, this build reads version M" (or "versions L to M").
+  uint32_t getTag(const FormatTag& tag);
   size_t pos() const { return pos_; }
   const std::string& what() const { return what_; }
 
@@ -81,9 +83,9 @@ class ByteReader {
 
 // The same for streams, for formats that are written and read piecewise.
 void writeTag(std::ostream& out, const FormatTag& tag);
-// Throws as ByteReader::getTag, and "<what>: truncated <name> (reading the magic)" on a
-// short stream.
-void readTag(std::istream& in, const FormatTag& tag, const std::string& what);
+// Returns the version; throws as ByteReader::getTag, and "<what>: truncated <name>
+// (reading the magic)" on a short stream.
+uint32_t readTag(std::istream& in, const FormatTag& tag, const std::string& what);
 void writeU32(std::ostream& out, uint32_t v);
 // Throws embody::Error "<what>: truncated <name> (reading <field>)".
 uint32_t readU32(std::istream& in, const std::string& what, const char* name, const char* field);

@@ -15,7 +15,7 @@ using json = nlohmann::json;
 using bilinear::kShapeDims;
 using bilinear::ModelState;
 
-constexpr FormatTag kModelTag{"EMBODYMD", kModelVersion, "embody model"};
+constexpr FormatTag kModelTag{"EMBODYMD", kModelVersion, "embody model", 2};
 
 template <typename E>
 E enumFromName(const std::string& name, std::initializer_list<E> values, const char* (*namer)(E),
@@ -70,6 +70,10 @@ std::string headerText(const ModelState& m) {
                        {"right_hand", m.markers.right_hand}, {"left_foot", m.markers.left_foot},
                        {"right_foot", m.markers.right_foot}, {"pelvis", m.markers.pelvis}};
   header["measurement_regressor"] = m.measurements.toJson();
+  std::vector<int> keypoint_counts;
+  for (const auto& w : m.keypoints.weights) keypoint_counts.push_back(static_cast<int>(w.size()));
+  header["keypoint_names"] = m.keypoints.names;
+  header["keypoint_weight_counts"] = keypoint_counts;
   return header.dump();
 }
 
@@ -93,6 +97,10 @@ void putArrays(const ModelState& m, ByteWriter& w) {
     w.putArray(part.variances.data(), part.variances.size());
   }
   w.putArray(m.rebuild_weight.data(), m.rebuild_weight.size());
+  for (const auto& weights : m.keypoints.weights) {
+    for (const auto& [v, x] : weights) w.put<int32_t>(v);
+    for (const auto& [v, x] : weights) w.put<double>(x);
+  }
 }
 
 // The counts the header declares; the arrays are read against them.
@@ -101,6 +109,7 @@ struct HeaderCounts {
   std::vector<int> part_components, part_triangles;
   std::vector<double> part_total;
   bool rebuild_weights = false;
+  std::vector<int> keypoint_counts;  // version 3: weights per keypoint
 };
 
 BilinearOptions parseOptions(const json& o, const std::string& what) {
@@ -128,9 +137,14 @@ BilinearOptions parseOptions(const json& o, const std::string& what) {
 }
 
 // The header's fields into m and the counts; json errors become "header field" errors.
-HeaderCounts parseHeader(const json& header, const std::string& what, ModelState& m) {
+HeaderCounts parseHeader(const json& header, uint32_t version, const std::string& what,
+                         ModelState& m) {
   HeaderCounts n;
   try {
+    if (version >= 3) {
+      m.keypoints.names = header.at("keypoint_names").get<std::vector<std::string>>();
+      n.keypoint_counts = header.at("keypoint_weight_counts").get<std::vector<int>>();
+    }
     m.options = parseOptions(header.at("options"), what);
     m.resolution = header.at("resolution").get<std::string>();
     m.bone_names = header.at("bone_names").get<std::vector<std::string>>();
@@ -183,6 +197,18 @@ void checkHeader(const ModelState& m, const HeaderCounts& n, const std::string& 
   } catch (const Error& e) {
     throw Error(what + ": stored options: " + e.what());
   }
+  if (n.keypoint_counts.size() != m.keypoints.names.size()) {
+    throw Error(what + ": inconsistent header (" + std::to_string(m.keypoints.names.size()) +
+                " keypoint names, " + std::to_string(n.keypoint_counts.size()) +
+                " keypoint weight counts)");
+  }
+  for (size_t k = 0; k < n.keypoint_counts.size(); ++k) {
+    if (n.keypoint_counts[k] < 1 || n.keypoint_counts[k] > n.V) {
+      throw Error(what + ": inconsistent header (keypoint '" + m.keypoints.names[k] + "' has " +
+                  std::to_string(n.keypoint_counts[k]) + " weights, 1 to " + std::to_string(n.V) +
+                  " allowed)");
+    }
+  }
   // At most the stored component counts (fewer when there were fewer samples).
   const int pose_limit = m.options.pose_space == PoseSpace::kGlobalPca
                              ? m.options.pose_components
@@ -220,7 +246,8 @@ void checkSizeAndHash(const std::string& data, uint64_t header_end, int pose_dim
         8ull * (static_cast<uint64_t>(pose_dims) * n.part_triangles[q] + 1) * n.part_components[q];
   }
   if (n.rebuild_weights) expected += 8ull * n.F;
-  expected += 8;  // the hash
+  for (int count : n.keypoint_counts) expected += 12ull * count;  // int32 vertex, float64 weight
+  expected += 8;                                                  // the hash
   if (triangle_sum != n.F) throw Error(what + ": inconsistent header (part sizes)");
   if (data.size() < expected) {
     throw Error(what + ": truncated (" + std::to_string(data.size()) + " bytes, the header needs " +
@@ -296,6 +323,23 @@ void readParts(ByteReader& r, const HeaderCounts& n, const std::string& what, Mo
   }
 }
 
+// The keypoint regressor's weights (version 3), checked: vertices in range and
+// increasing, weights >= 0 summing to 1.
+void readKeypoints(ByteReader& r, const HeaderCounts& n, const std::string& what, ModelState& m) {
+  m.keypoints.weights.assign(n.keypoint_counts.size(), {});
+  std::vector<int32_t> vertices;
+  std::vector<double> weights;
+  for (size_t k = 0; k < n.keypoint_counts.size(); ++k) {
+    vertices.resize(n.keypoint_counts[k]);
+    weights.resize(n.keypoint_counts[k]);
+    r.getArray(vertices.data(), vertices.size(), "keypoint vertices");
+    r.getArray(weights.data(), weights.size(), "keypoint weights");
+    for (size_t i = 0; i < vertices.size(); ++i)
+      m.keypoints.weights[k].emplace_back(vertices[i], weights[i]);
+  }
+  m.keypoints.check(n.V, what);
+}
+
 }  // namespace
 
 void BilinearModel::save(const std::filesystem::path& file) const {
@@ -322,7 +366,7 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
   if (!in) throw Error(what + ": cannot open");
   const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   ByteReader r(data, what);
-  r.getTag(kModelTag);
+  const uint32_t version = r.getTag(kModelTag);
   const uint32_t header_bytes = r.get<uint32_t>("header size");
   const std::string text = r.getBytes(header_bytes, "JSON header");
   json header;
@@ -334,11 +378,12 @@ BilinearModel BilinearModel::load(const std::filesystem::path& file) {
 
   BilinearModel model;
   ModelState& m = *model.impl_;
-  const HeaderCounts n = parseHeader(header, what, m);
+  const HeaderCounts n = parseHeader(header, version, what, m);
   checkHeader(m, n, what);
   checkSizeAndHash(data, r.pos(), m.pose_dims, n, what);
   readMeshArrays(r, n, m);
   readParts(r, n, what, m);
+  readKeypoints(r, n, what, m);
   if (r.pos() + 8 != data.size()) {
     throw Error(what + ": " + std::to_string(data.size() - r.pos() - 8) +
                 " unexpected bytes before the hash");

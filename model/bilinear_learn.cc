@@ -57,6 +57,7 @@ class Learner {
     clusterParts();
     shapePca();
     posePca();
+    keypointRegressor();
     X_.resize(0, 0);
     m_.buildDerived();
     if (progress_) progress_("pca", part_count_ + 1, part_count_ + 1);
@@ -86,6 +87,7 @@ class Learner {
   void clusterParts();
   void shapePca();
   void posePca();
+  void keypointRegressor();
 
   const Database& db_;
   const DatabaseHeader& h_;
@@ -560,6 +562,28 @@ void Learner::posePca() {
     part.total_variance = fit.total_variance;
     if (progress_) progress_("pca", q + 1, part_count_ + 1);
   }
+}
+
+// The keypoint regressor (model/keypoint_regressor.h) over every training pair, when the
+// database has keypoint truth for them.
+void Learner::keypointRegressor() {
+  m_.keypoints = {};
+  if (!db_.hasKeypoints()) return;
+  const int K = static_cast<int>(h_.keypoint_names.size());
+  std::vector<const Vertices*> meshes, truth;
+  for (const Sample& sample : samples_) {
+    const int j = train_[sample.subject];
+    if (j >= static_cast<int>(db_.keypoints.size()) ||
+        sample.pose >= static_cast<int>(db_.keypoints[j].size()) ||
+        db_.keypoints[j][sample.pose].rows() != K) {
+      throw Error("bilinear model: the database names " + std::to_string(K) +
+                  " keypoints, subject " + std::to_string(h_.subjects[j].id) + " pose '" +
+                  h_.pose_names[sample.pose] + "' lacks them");
+    }
+    meshes.push_back(&db_.meshes[j][sample.pose]);
+    truth.push_back(&db_.keypoints[j][sample.pose]);
+  }
+  m_.keypoints = fitKeypointRegressor(h_.keypoint_names, meshes, truth);
 }
 
 }  // namespace

@@ -745,6 +745,32 @@ BodyMeasurements BilinearModel::predictMeasurements(const ShapeCoefficients& x) 
   return impl_->measurements.predict(x.x);
 }
 
+bool BilinearModel::hasKeypointRegressor() const { return !impl_->keypoints.empty(); }
+const std::vector<std::string>& BilinearModel::keypointNames() const {
+  return impl_->keypoints.names;
+}
+int BilinearModel::keypointIndex(const std::string& name) const {
+  const auto& names = impl_->keypoints.names;
+  const auto it = std::find(names.begin(), names.end(), name);
+  return it == names.end() ? -1 : static_cast<int>(it - names.begin());
+}
+const std::vector<std::pair<int, double>>& BilinearModel::keypointWeights(int k) const {
+  if (k < 0 || k >= impl_->keypoints.size()) {
+    throw Error("BilinearModel::keypointWeights: keypoint " + std::to_string(k) +
+                " out of range (" + std::to_string(impl_->keypoints.size()) + " keypoints)");
+  }
+  return impl_->keypoints.weights[k];
+}
+const KeypointRegressor& BilinearModel::keypointRegressor() const { return impl_->keypoints; }
+Eigen::Vector3d BilinearModel::keypoint(const Vertices& mesh, int k) const {
+  if (mesh.rows() != impl_->template_vertices.rows()) impl_->checkMesh(mesh, "keypoint");
+  if (k < 0 || k >= impl_->keypoints.size()) {
+    throw Error("BilinearModel::keypoint: keypoint " + std::to_string(k) + " out of range (" +
+                std::to_string(impl_->keypoints.size()) + " keypoints)");
+  }
+  return impl_->keypoints.apply(mesh, k);
+}
+
 double BilinearModel::poseExplainedVariance() const {
   double held = 0, total = 0;
   for (const auto& part : impl_->parts) {

@@ -5,7 +5,7 @@
 // x), P its pose (coefficients y). Metres; the body frame has y up and faces +z; the
 // global rotation and translation are separate parameters, not part of y. Transforms
 // are named target_from_source: point_in_world = world_from_body * point_in_body.
-// The formulation, the variants below and the file format ("EMBODYMD" version 2) are in
+// The formulation, the variants below and the file format ("EMBODYMD" version 3) are in
 // docs/bilinear-model.md; what was measured along the way in docs/experiments.md.
 //
 // Thread-safety: a model is immutable after learn() or load() and may be shared by
@@ -25,6 +25,7 @@
 #include "core/body_measurements.h"
 #include "core/mesh.h"
 #include "model/database.h"
+#include "model/keypoint_regressor.h"
 #include "model/triangle_frames.h"
 
 namespace embody {
@@ -33,7 +34,7 @@ namespace bilinear {
 struct Scratch;
 }  // namespace bilinear
 
-inline constexpr uint32_t kModelVersion = 2;
+inline constexpr uint32_t kModelVersion = 3;  // reads 2 (no keypoint regressor) and 3
 
 // How a subject's shape S_jk is defined from its meshes.
 enum class ShapeDefinition {
@@ -237,6 +238,22 @@ class BilinearModel {
   // The plane levels are 0. Throws embody::Error when the model has no regressor or x
   // has the wrong size.
   BodyMeasurements predictMeasurements(const ShapeCoefficients& x) const;
+
+  // Keypoints (e.g. COCO's 17 body joints) as fixed weighted means of mesh vertices,
+  // learned at training when the database has keypoint truth (model/keypoint_regressor.h,
+  // over all training pairs, so the weights hold in every pose). Absent otherwise and in
+  // version 2 files. Weights are >= 0 and sum to 1, so keypoint(mesh, k) is in the
+  // mesh's frame, whatever that is (body or world).
+  bool hasKeypointRegressor() const;
+  const std::vector<std::string>& keypointNames() const;  // empty without a regressor
+  int keypointIndex(const std::string& name) const;       // -1 if absent
+  // Keypoint k as sparse (vertex, weight) pairs, vertices increasing. Throws
+  // embody::Error when k is out of range.
+  const std::vector<std::pair<int, double>>& keypointWeights(int k) const;
+  const KeypointRegressor& keypointRegressor() const;
+  // sum_i w_i mesh(i), metres. Throws embody::Error when k is out of range or the mesh
+  // is not of the model's topology.
+  Eigen::Vector3d keypoint(const Vertices& mesh, int k) const;
 
   // The file format is docs/bilinear-model.md's. save throws embody::Error naming the
   // file when it cannot be written; load on a wrong magic, an unknown version, a

@@ -14,6 +14,7 @@
 #include "model/bilinear_kernels.h"
 #include "model/bilinear_model.h"
 #include "model/biometrics.h"
+#include "model/keypoint_regressor.h"
 #include "model/poisson.h"
 #include "model/triangle_frames.h"
 
@@ -102,6 +103,7 @@ struct ModelState {
   int pose_components = 0;
   MeasurementRegressor measurements;   // empty: none
   std::vector<double> rebuild_weight;  // #F: multipliers of the Poisson areas (empty: 1)
+  KeypointRegressor keypoints;         // empty: none
 
   // Derived from the above (at learn and load).
   std::unique_ptr<TriangleTemplate> tmpl;

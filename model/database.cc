@@ -1,5 +1,6 @@
 #include "model/database.h"
 
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -12,7 +13,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-constexpr FormatTag kTag{"EMBODYDB", kDatabaseVersion, "embody database"};
+constexpr FormatTag kTag{"EMBODYDB", kDatabaseVersion, "embody database", 1};
 
 json parseOrEmpty(const std::string& text) {
   return text.empty() ? json::object() : json::parse(text);
@@ -36,6 +37,7 @@ json headerJson(const DatabaseHeader& header) {
                              {"target", parseOrEmpty(s.target_json)}});
   }
   j["present"] = header.present;
+  j["keypoint_names"] = header.keypoint_names;
   return j;
 }
 
@@ -57,9 +59,45 @@ void readExact(std::ifstream& in, void* data, size_t bytes, const fs::path& file
   }
 }
 
+// The keypoint names of a version 2 header: at most kMaxDatabaseKeypoints, unique and
+// non-empty.
+std::vector<std::string> keypointNames(const json& j, const fs::path& file) {
+  const auto names = get<std::vector<std::string>>(j, "keypoint_names", file);
+  if (names.size() > static_cast<size_t>(kMaxDatabaseKeypoints)) {
+    throw Error(file.string() + ": header field 'keypoint_names' lists " +
+                std::to_string(names.size()) + " keypoints, at most " +
+                std::to_string(kMaxDatabaseKeypoints) + " are allowed");
+  }
+  for (size_t k = 0; k < names.size(); ++k) {
+    if (names[k].empty()) {
+      throw Error(file.string() + ": keypoint " + std::to_string(k) + " has an empty name");
+    }
+    for (size_t l = 0; l < k; ++l) {
+      if (names[l] == names[k]) {
+        throw Error(file.string() + ": keypoint name '" + names[k] + "' appears twice");
+      }
+    }
+  }
+  return names;
+}
+
+// Bytes of the whole file the header implies; the reader compares it with the file's
+// size before it allocates anything of the header's counts.
+uint64_t impliedBytes(const DatabaseHeader& h, uint64_t header_end) {
+  const uint64_t V = static_cast<uint64_t>(h.vertex_count), T = h.triangles.rows();
+  const uint64_t pair = 12 * V + 16 * h.bone_names.size() + 12 * h.keypoint_names.size();
+  return header_end + 12 * T + 4 * V + pair * static_cast<uint64_t>(h.presentCount());
+}
+
 DatabaseHeader readHeader(std::ifstream& in, const fs::path& file) {
-  readTag(in, kTag, file.string());
+  std::error_code ec;
+  const uint64_t file_bytes = fs::file_size(file, ec);
+  const uint32_t version = readTag(in, kTag, file.string());
   const uint32_t header_bytes = readU32(in, file.string(), kTag.name, "the header size");
+  if (!ec && 16ull + header_bytes > file_bytes) {
+    throw Error(file.string() + ": truncated (the header needs " + std::to_string(header_bytes) +
+                " bytes, the file has " + std::to_string(file_bytes) + ")");
+  }
   std::string text(header_bytes, '\0');
   readExact(in, text.data(), header_bytes, file, "the header");
   json j;
@@ -69,6 +107,7 @@ DatabaseHeader readHeader(std::ifstream& in, const fs::path& file) {
     throw Error(file.string() + ": corrupt header: " + e.what());
   }
   DatabaseHeader header;
+  header.version = version;
   header.resolution = get<std::string>(j, "resolution", file);
   header.vertex_count = get<int>(j, "vertex_count", file);
   const int triangle_count = get<int>(j, "triangle_count", file);
@@ -85,6 +124,7 @@ DatabaseHeader readHeader(std::ifstream& in, const fs::path& file) {
     subject.target_json = s.value("target", json::object()).dump();
     header.subjects.push_back(std::move(subject));
   }
+  if (version >= 2) header.keypoint_names = keypointNames(j, file);
   if (header.vertex_count <= 0 || triangle_count <= 0) {
     throw Error(file.string() + ": header has no vertices or triangles");
   }
@@ -96,6 +136,18 @@ DatabaseHeader readHeader(std::ifstream& in, const fs::path& file) {
     if (header.present[s].size() != header.pose_names.size()) {
       throw Error(file.string() + ": 'present' row " + std::to_string(s) + " has the wrong length");
     }
+  }
+  const uint64_t header_end = 16ull + header_bytes;
+  // header.triangles is still empty: its bytes are added here.
+  const uint64_t implied =
+      impliedBytes(header, header_end) + 12ull * static_cast<uint64_t>(triangle_count);
+  if (!ec && file_bytes < implied) {
+    throw Error(file.string() + ": truncated (" + std::to_string(file_bytes) +
+                " bytes, the header implies " + std::to_string(implied) + ")");
+  }
+  if (!ec && file_bytes > implied) {
+    throw Error(file.string() + ": " + std::to_string(file_bytes - implied) +
+                " trailing bytes after the last mesh");
   }
   header.triangles.resize(triangle_count, 3);
   readExact(in, header.triangles.data(), sizeof(int) * triangle_count * 3, file, "the triangles");
@@ -121,7 +173,7 @@ int DatabaseHeader::presentCount() const {
 struct DatabaseWriter::Impl {
   fs::path file;
   std::ofstream out;
-  int expected = 0, written = 0, vertex_count = 0, bone_count = 0;
+  int expected = 0, written = 0, vertex_count = 0, bone_count = 0, keypoint_count = 0;
   std::vector<float> buffer;
 };
 
@@ -132,6 +184,9 @@ DatabaseWriter::DatabaseWriter(const fs::path& file, const DatabaseHeader& heade
   if (!impl_->out) throw Error("cannot write " + file.string());
   if (header.triangles.rows() == 0 || header.vertex_count <= 0) {
     throw Error("database " + file.string() + ": no topology");
+  }
+  if (header.keypoint_names.size() > static_cast<size_t>(kMaxDatabaseKeypoints)) {
+    throw Error("database " + file.string() + ": too many keypoints");
   }
   const std::string text = headerJson(header).dump();
   writeTag(impl_->out, kTag);
@@ -146,12 +201,14 @@ DatabaseWriter::DatabaseWriter(const fs::path& file, const DatabaseHeader& heade
   impl_->expected = header.presentCount();
   impl_->vertex_count = header.vertex_count;
   impl_->bone_count = static_cast<int>(header.bone_names.size());
+  impl_->keypoint_count = static_cast<int>(header.keypoint_names.size());
 }
 
 DatabaseWriter::~DatabaseWriter() = default;
 
 void DatabaseWriter::append(const Vertices& vertices,
-                            const std::vector<Eigen::Quaterniond>& bone_rotations) {
+                            const std::vector<Eigen::Quaterniond>& bone_rotations,
+                            const Vertices& keypoints) {
   if (vertices.rows() != impl_->vertex_count) {
     throw Error("database " + impl_->file.string() + ": mesh with " +
                 std::to_string(vertices.rows()) + " vertices, header says " +
@@ -159,6 +216,10 @@ void DatabaseWriter::append(const Vertices& vertices,
   }
   if (static_cast<int>(bone_rotations.size()) != impl_->bone_count) {
     throw Error("database " + impl_->file.string() + ": pose with the wrong bone count");
+  }
+  if (keypoints.rows() != impl_->keypoint_count) {
+    throw Error("database " + impl_->file.string() + ": " + std::to_string(keypoints.rows()) +
+                " keypoints, the header names " + std::to_string(impl_->keypoint_count));
   }
   if (impl_->written >= impl_->expected) {
     throw Error("database " + impl_->file.string() + ": more pairs than the header lists");
@@ -172,6 +233,10 @@ void DatabaseWriter::append(const Vertices& vertices,
   for (const auto& q : bone_rotations) {
     for (double c : {q.x(), q.y(), q.z(), q.w()}) buffer.push_back(static_cast<float>(c));
   }
+  impl_->out.write(reinterpret_cast<const char*>(buffer.data()), sizeof(float) * buffer.size());
+  buffer.resize(keypoints.size());
+  for (Eigen::Index i = 0; i < keypoints.size(); ++i)
+    buffer[i] = static_cast<float>(keypoints.data()[i]);
   impl_->out.write(reinterpret_cast<const char*>(buffer.data()), sizeof(float) * buffer.size());
   ++impl_->written;
 }
@@ -201,11 +266,15 @@ Database readDatabase(const fs::path& file) {
   const size_t bones = h.bone_names.size();
   std::vector<float> buffer(static_cast<size_t>(h.vertex_count) * 3);
   std::vector<float> pose_buffer(bones * 4);
+  const size_t K = h.keypoint_names.size();
+  std::vector<float> keypoint_buffer(K * 3);
   db.meshes.resize(h.subjects.size());
   db.poses.resize(h.subjects.size());
+  db.keypoints.resize(h.subjects.size());
   for (size_t s = 0; s < h.subjects.size(); ++s) {
     db.meshes[s].resize(h.pose_names.size());
     db.poses[s].resize(h.pose_names.size());
+    db.keypoints[s].resize(h.pose_names.size());
     for (size_t p = 0; p < h.pose_names.size(); ++p) {
       if (!h.present[s][p]) continue;
       const std::string what = "subject " + std::to_string(s) + " pose '" + h.pose_names[p] + "'";
@@ -219,6 +288,17 @@ Database readDatabase(const fs::path& file) {
       for (size_t b = 0; b < bones; ++b) {
         q[b] = Eigen::Quaterniond(pose_buffer[4 * b + 3], pose_buffer[4 * b],
                                   pose_buffer[4 * b + 1], pose_buffer[4 * b + 2]);
+      }
+      if (K == 0) continue;
+      readExact(in, keypoint_buffer.data(), sizeof(float) * keypoint_buffer.size(), file,
+                what + " keypoints");
+      Vertices& kp = db.keypoints[s][p];
+      kp.resize(static_cast<Eigen::Index>(K), 3);
+      for (size_t i = 0; i < keypoint_buffer.size(); ++i) {
+        if (!std::isfinite(keypoint_buffer[i])) {
+          throw Error(file.string() + ": " + what + " has a keypoint that is not finite");
+        }
+        kp.data()[i] = keypoint_buffer[i];
       }
     }
   }

@@ -2,7 +2,8 @@
 // world, deterministic from a seed. Subjects come from synth/population.h; poses are the
 // rest pose, MakeHuman's 37 poses and frames of CMU motion, each done a little
 // differently by every subject (a random rotation of every major joint), as real people
-// do when asked for the same pose. Written in the format of model/database.h.
+// do when asked for the same pose. Written in the format of model/database.h, with
+// COCO's 17 keypoints of every pair (body/keypoints.h) as skeleton truth.
 #pragma once
 
 #include <cstdint>

@@ -1,0 +1,55 @@
+// COCO's 17 body keypoints on MakeHuman bodies: the ground truth the bilinear model's
+// keypoint regressor learns from (synth/database_builder.h stores it per database pair).
+// Metres, the body's frame (y up, facing +z, the person's left +x: "left_*" is the .L
+// side). Definitions, each a point that moves with the shaped, posed body:
+//  - shoulder, elbow, wrist, hip, knee, ankle: the head joint of the MakeHuman bones
+//    upperarm01, lowerarm01, wrist (MakeHuman's hand bone), upperleg01, lowerleg01, foot;
+//  - eye: the tail of the bone eye.L / eye.R, the front of the eyeball (the pupil, where
+//    COCO's annotators click; the bone's head is the eyeball's centre, 3.7 cm behind);
+//  - nose: the tail of the bone special03, which is the base mesh's nose-tip vertex (the
+//    most forward vertex of the head);
+//  - ear: the centroid of the outer ear, a fixed set of base-mesh body vertices chosen
+//    on the unshaped body (above the head joint, at most 1.5 cm above the eyes' centres,
+//    more than kEarMinHalfWidthM from the mid-plane x = 0: the skull there is at most
+//    7.4 cm wide), shaped and skinned like the body. It lies over the concha, about 1 cm
+//    lateral of the ear canal's entrance: the ear as an image shows it.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "body/body.h"
+#include "body/makehuman.h"
+
+namespace embody {
+
+inline constexpr int kCocoKeypointCount = 17;
+inline constexpr double kEarMinHalfWidthM = 0.078;
+
+// nose, left_eye, right_eye, left_ear, right_ear, left_shoulder, right_shoulder,
+// left_elbow, right_elbow, left_wrist, right_wrist, left_hip, right_hip, left_knee,
+// right_knee, left_ankle, right_ankle (COCO's order).
+const std::vector<std::string>& cocoKeypointNames();
+
+class CocoKeypoints {
+ public:
+  // Resolves the bones and the ear vertices in `data`; throws embody::Error naming a
+  // bone the skeleton lacks or an ear with no vertices.
+  explicit CocoKeypoints(const MakehumanData& data);
+
+  const std::vector<std::string>& names() const { return cocoKeypointNames(); }
+  // The 17 x 3 keypoints of a shaped body in a pose, given skinningTransforms(skeleton,
+  // body.joint_rest, pose). `out` is resized.
+  void posed(const ShapedBody& body, const std::vector<Eigen::Isometry3d>& transforms,
+             Vertices& out) const;
+  // Which skeleton node keypoint k is (-1 for the ears), and the ears' vertices.
+  int node(int k) const { return node_[k]; }
+  const std::vector<int>& earVertices(bool left) const { return left ? ear_[0] : ear_[1]; }
+
+ private:
+  std::vector<int> node_;    // per keypoint
+  std::vector<int> ear_[2];  // base-mesh vertex ids, left then right
+  SkinWeights ear_skin_[2];
+};
+
+}  // namespace embody
