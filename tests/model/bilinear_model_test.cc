@@ -4,13 +4,18 @@
 // projection and rebuild of a training mesh, the rest pose in the pose space, shape and
 // pose separating (pose transfer beats the vertex-offset baseline), 30 % missing pairs
 // and a subject without the rest pose, every variant, the file format and its errors,
-// wrong topologies, that synthesis allocates nothing once sized, and the shape cache.
+// wrong topologies, that synthesis allocates nothing once sized, the shape cache, and
+// the keypoint regressor (the database's skeleton truth, convex weights, held-out
+// accuracy, the file's keypoint block and version 2 files without one).
 #include "model/bilinear_model.h"
 
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -20,6 +25,8 @@
 #include <vector>
 
 #include "body/body.h"
+#include "body/keypoints.h"
+#include "core/binary_io.h"
 #include "core/error.h"
 #include "model/database.h"
 #include "model/parts.h"
@@ -615,6 +622,264 @@ TEST(BilinearModelTest, MarkersAreWhereTheyShouldBe) {
   EXPECT_NEAR(V(m.pelvis, 1), ymin + 0.55 * height, 0.025);
   EXPECT_GT(V(m.pelvis, 2), 0.05);
   EXPECT_FALSE(model.coreTriangles().empty());
+}
+
+// --- Keypoints ----------------------------------------------------------------------
+
+// The database's keypoints are the skeleton's truth: in the rest pose the fitted
+// skeleton's nodes of the bones body/keypoints.h names, in a pose those nodes posed.
+TEST(KeypointTest, DatabaseKeypointsAreSkeletonTruth) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const MakehumanData& data = testing::makehuman();
+  ASSERT_EQ(w.db.header.version, kDatabaseVersion);
+  ASSERT_EQ(w.db.header.keypoint_names, cocoKeypointNames());
+  const int s = 2, p = 5;
+  const ShapedBody body = shapeBody(
+      data, shapeFromJson(nlohmann::json::parse(w.db.header.subjects[s].parameters_json), "s"));
+  BodyPose pose = BodyPose::rest(data.skeleton);
+  pose.bone_rotations = w.db.poses[s][p];
+  const Vertices joints =
+      poseJoints(skinningTransforms(data.skeleton, body.joint_rest, pose), body.joint_rest);
+  const auto node = [&](const char* bone, bool tail) {
+    const auto& b = data.skeleton.bones[data.skeleton.findBone(bone)];
+    return tail ? b.tail_node : b.head_node;
+  };
+  const std::vector<std::pair<int, int>> expected = {
+      {0, node("special03", true)},      {1, node("eye.L", true)},
+      {2, node("eye.R", true)},          {5, node("upperarm01.L", false)},
+      {8, node("lowerarm01.R", false)},  {9, node("wrist.L", false)},
+      {12, node("upperleg01.R", false)}, {13, node("lowerleg01.L", false)},
+      {16, node("foot.R", false)}};
+  for (const auto& [k, n] : expected) {
+    // Float storage: within 1e-6 m.
+    EXPECT_LT((w.db.keypoints[s][p].row(k) - joints.row(n)).norm(), 1e-6) << k;
+    EXPECT_LT((w.db.keypoints[s][0].row(k) - body.joint_rest.row(n)).norm(), 1e-6) << k;
+  }
+  // In the rest pose (y up, facing +z, left +x): left is +x, the face is in front of the
+  // ears, the nose in front of the eyes, the head above the shoulders above the hips.
+  const Vertices& r = w.db.keypoints[s][0];
+  for (int k = 1; k < 17; k += 2) EXPECT_GT(r(k, 0), r(k + 1, 0)) << cocoKeypointNames()[k];
+  EXPECT_GT(r(0, 2), r(1, 2));
+  EXPECT_GT(r(1, 2), r(3, 2) + 0.05);
+  EXPECT_GT(r(3, 1), r(5, 1) + 0.1);
+  EXPECT_GT(r(5, 1), r(11, 1) + 0.3);
+  // The ear's point is on the outer ear: within 1.5 cm of the full body's surface.
+  const Vertices& full = body.rest_vertices;
+  for (int k : {3, 4}) {
+    double nearest = 1e9;
+    for (int v = 0; v < data.mesh.body_vertex_count; ++v)
+      nearest = std::min(nearest, (full.row(v) - r.row(k)).norm());
+    EXPECT_LT(nearest, 0.015) << k;
+  }
+}
+
+// Regressed keypoints on every database mesh of the held-out subject, vs the truth.
+struct KeypointErrors {
+  std::vector<double> mean_mm, max_mm;  // per keypoint
+  double overall_mean_mm = 0;
+};
+KeypointErrors heldOutKeypointErrors(const BilinearModel& model, const Database& db, int j) {
+  const int K = static_cast<int>(model.keypointNames().size());
+  KeypointErrors e;
+  e.mean_mm.assign(K, 0);
+  e.max_mm.assign(K, 0);
+  int meshes = 0;
+  for (int p = 0; p < kPoses; ++p) {
+    if (db.meshes[j][p].rows() == 0) continue;
+    ++meshes;
+    for (int k = 0; k < K; ++k) {
+      const double mm =
+          1000 *
+          (model.keypoint(db.meshes[j][p], k) - db.keypoints[j][p].row(k).transpose()).norm();
+      e.mean_mm[k] += mm;
+      e.max_mm[k] = std::max(e.max_mm[k], mm);
+    }
+  }
+  for (int k = 0; k < K; ++k) {
+    e.mean_mm[k] /= meshes;
+    e.overall_mean_mm += e.mean_mm[k] / K;
+  }
+  return e;
+}
+
+TEST(KeypointTest, RegressorIsConvexAndHoldsOnAHeldOutSubject) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const BilinearModel& model = w.model;
+  ASSERT_TRUE(model.hasKeypointRegressor());
+  ASSERT_EQ(model.keypointNames(), cocoKeypointNames());
+  EXPECT_EQ(model.keypointIndex("left_knee"), 13);
+  EXPECT_EQ(model.keypointIndex("tail"), -1);
+  for (int k = 0; k < 17; ++k) {
+    const auto& weights = model.keypointWeights(k);
+    ASSERT_FALSE(weights.empty());
+    EXPECT_LE(weights.size(), 48u);
+    double sum = 0;
+    for (const auto& [v, x] : weights) {
+      EXPECT_GE(x, 0.0);
+      EXPECT_GE(v, 0);
+      EXPECT_LT(v, model.vertexCount());
+      sum += x;
+    }
+    EXPECT_NEAR(sum, 1.0, 1e-12);
+  }
+  EXPECT_ERROR_HAS(model.keypointWeights(17), "out of range");
+  EXPECT_ERROR_HAS(model.keypoint(Vertices::Zero(5, 3), 0), "mesh has 5 vertices");
+  const KeypointErrors e = heldOutKeypointErrors(model, w.db, kHeldOut);
+  for (int k = 0; k < 17; ++k) {
+    std::printf("  %-15s mean %5.1f mm  max %5.1f mm\n", cocoKeypointNames()[k].c_str(),
+                e.mean_mm[k], e.max_mm[k]);
+  }
+  std::printf("  all keypoints mean %.1f mm (held-out subject, %d poses)\n", e.overall_mean_mm,
+              kPoses);
+  EXPECT_LT(e.overall_mean_mm, 15.0);
+  for (int k = 0; k < 17; ++k) {
+    EXPECT_LT(e.mean_mm[k], 30.0) << cocoKeypointNames()[k];
+    EXPECT_LT(e.max_mm[k], 60.0) << cocoKeypointNames()[k];
+  }
+  // The regressor holds in any frame: a rigidly moved mesh moves its keypoints with it.
+  const Eigen::Isometry3d T = Eigen::Translation3d(0.3, 1, -2) *
+                              Eigen::AngleAxisd(2.0, Eigen::Vector3d(0, 1, 1).normalized());
+  const Vertices& mesh = w.db.meshes[kHeldOut][3];
+  const Vertices moved = (mesh * T.linear().transpose()).rowwise() + T.translation().transpose();
+  EXPECT_LT((model.keypoint(moved, 6) - T * model.keypoint(mesh, 6)).norm(), 1e-12);
+}
+
+TEST(KeypointTest, NoKeypointTruthMeansNoRegressor) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  Database db = world().db;
+  db.header.keypoint_names.clear();
+  db.keypoints.clear();
+  BilinearOptions small;
+  small.parts = 4;
+  small.components_per_part = 4;
+  const BilinearModel model = BilinearModel::learn(db, small, {0, 1});
+  EXPECT_FALSE(model.hasKeypointRegressor());
+  EXPECT_TRUE(model.keypointNames().empty());
+  EXPECT_ERROR_HAS(model.keypointWeights(0), "out of range (0 keypoints)");
+  EXPECT_ERROR_HAS(model.keypoint(db.meshes[0][0], 0), "out of range");
+  // A database that names keypoints but lacks them for a pair is an error.
+  Database broken = world().db;
+  broken.keypoints[1][2].resize(0, 3);
+  EXPECT_ERROR_HAS(BilinearModel::learn(broken, small, {0, 1}), "lacks them");
+}
+
+// A model file's parts: the JSON header and the bytes between it and the hash.
+struct ModelBytes {
+  uint32_t version = 0;
+  nlohmann::json header;
+  std::string arrays;
+  static ModelBytes parse(const std::string& bytes) {
+    ModelBytes m;
+    std::memcpy(&m.version, bytes.data() + 8, 4);
+    uint32_t header_bytes;
+    std::memcpy(&header_bytes, bytes.data() + 12, 4);
+    m.header = nlohmann::json::parse(bytes.substr(16, header_bytes));
+    m.arrays = bytes.substr(16 + header_bytes, bytes.size() - 16 - header_bytes - 8);
+    return m;
+  }
+  std::string bytes() const {
+    const std::string text = header.dump();
+    const uint32_t size = static_cast<uint32_t>(text.size());
+    std::string out = "EMBODYMD";
+    out.append(reinterpret_cast<const char*>(&version), 4);
+    out.append(reinterpret_cast<const char*>(&size), 4);
+    out += text + arrays;
+    const uint64_t hash = fnv1a(out.data(), out.size());
+    out.append(reinterpret_cast<const char*>(&hash), 8);
+    return out;
+  }
+};
+
+std::string fileBytes(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+TEST(KeypointTest, ModelFileKeepsTheRegressorExactlyAndVersion2LoadsWithout) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const fs::path dir = testing::scratchDir();
+  w.model.save(dir / "v3.embodymd");
+  const BilinearModel loaded = BilinearModel::load(dir / "v3.embodymd");
+  ASSERT_TRUE(loaded.hasKeypointRegressor());
+  EXPECT_EQ(loaded.keypointNames(), w.model.keypointNames());
+  for (int k = 0; k < 17; ++k) {
+    EXPECT_EQ(loaded.keypointWeights(k), w.model.keypointWeights(k)) << k;  // bit-exact
+    EXPECT_EQ(loaded.keypoint(w.db.meshes[kHeldOut][4], k),
+              w.model.keypoint(w.db.meshes[kHeldOut][4], k));
+  }
+  // Version 2: the same model without the keypoint fields and arrays.
+  ModelBytes m = ModelBytes::parse(fileBytes(dir / "v3.embodymd"));
+  EXPECT_EQ(m.version, 3u);
+  size_t keypoint_bytes = 0;
+  for (int count : m.header.at("keypoint_weight_counts")) keypoint_bytes += 12 * count;
+  ModelBytes v2 = m;
+  v2.version = 2;
+  v2.header.erase("keypoint_names");
+  v2.header.erase("keypoint_weight_counts");
+  v2.arrays.resize(m.arrays.size() - keypoint_bytes);
+  std::ofstream(dir / "v2.embodymd", std::ios::binary) << v2.bytes();
+  const BilinearModel old = BilinearModel::load(dir / "v2.embodymd");
+  EXPECT_FALSE(old.hasKeypointRegressor());
+  EXPECT_EQ(old.vertexCount(), w.model.vertexCount());
+  BilinearModel::Workspace ws;
+  Vertices a, b;
+  w.model.synthesize(w.model.meanShape(), w.model.restPose(), ws, a);
+  old.synthesize(old.meanShape(), old.restPose(), ws, b);
+  EXPECT_EQ(a, b);
+  // Version 2 bytes that carry keypoint arrays are too long for version 2.
+  ModelBytes long_v2 = m;
+  long_v2.version = 2;
+  std::ofstream(dir / "long.embodymd", std::ios::binary) << long_v2.bytes();
+  expectLoadError(dir / "long.embodymd", "unexpected bytes");
+}
+
+TEST(KeypointTest, BadKeypointBlocksGiveClearErrors) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const fs::path dir = testing::scratchDir();
+  w.model.save(dir / "good.embodymd");
+  const ModelBytes good = ModelBytes::parse(fileBytes(dir / "good.embodymd"));
+  const int n_last = good.header.at("keypoint_weight_counts").back().get<int>();
+  const size_t last_vertices = good.arrays.size() - 12 * n_last;  // right_ankle's block
+  const size_t last_weights = good.arrays.size() - 8 * n_last;
+  const auto expectBad = [&](const ModelBytes& bad, const std::string& what) {
+    std::ofstream(dir / "bad.embodymd", std::ios::binary) << bad.bytes();
+    expectLoadError(dir / "bad.embodymd", what);
+  };
+  ModelBytes bad = good;
+  bad.header["keypoint_names"].erase(0);
+  expectBad(bad, "16 keypoint names, 17 keypoint weight counts");
+  bad = good;
+  bad.header["keypoint_weight_counts"][16] = 0;
+  expectBad(bad, "'right_ankle' has 0 weights");
+  bad = good;
+  bad.header["keypoint_weight_counts"][16] = n_last + 1;
+  expectBad(bad, "truncated");
+  bad = good;
+  bad.header["keypoint_names"][3] = "nose";
+  expectBad(bad, "'nose' appears twice");
+  bad = good;
+  bad.header.erase("keypoint_names");
+  expectBad(bad, "keypoint_names");
+  const auto setWeight = [](ModelBytes& m, size_t at, double value) {
+    std::memcpy(m.arrays.data() + at, &value, 8);
+  };
+  bad = good;
+  setWeight(bad, last_weights, -0.5);
+  expectBad(bad, "negative or not finite");
+  bad = good;
+  setWeight(bad, last_weights, std::nan(""));
+  expectBad(bad, "negative or not finite");
+  bad = good;
+  setWeight(bad, last_weights, 3.0);
+  expectBad(bad, "'right_ankle': weights sum to");
+  bad = good;
+  const int32_t far = w.model.vertexCount() + 5;
+  std::memcpy(bad.arrays.data() + last_vertices, &far, 4);
+  expectBad(bad, "out of range");
 }
 
 // --- PCA ----------------------------------------------------------------------------
