@@ -196,6 +196,28 @@ void printSummary(const ModelEvaluation& ours) {
   }
   std::printf("synthesis %.3f ms (known body, new pose), %.3f ms (new body); projection %.1f ms\n",
               ours.synthesis_ms, ours.synthesis_new_shape_ms, ours.projection_ms);
+  const KeypointErrors& k = ours.keypoints;
+  if (k.meshes == 0) {
+    std::printf(
+        "keypoints: not measured (the model has no keypoint regressor or the database "
+        "no keypoint truth)\n");
+    return;
+  }
+  std::printf("keypoints, regressed vs skeleton truth on %d held-out meshes: mean %.1f mm\n",
+              k.meshes, k.mean_mm_all);
+  std::printf("| keypoint | mean mm | max mm |\n|---|---|---|\n");
+  for (size_t i = 0; i < k.names.size(); ++i) {
+    std::printf("| %s | %.1f | %.1f |\n", k.names[i].c_str(), k.mean_mm[i], k.max_mm[i]);
+  }
+}
+
+nlohmann::json keypointsJson(const KeypointErrors& k) {
+  if (k.meshes == 0) return nullptr;
+  nlohmann::json j = {{"meshes", k.meshes}, {"mean_mm", k.mean_mm_all}};
+  for (size_t i = 0; i < k.names.size(); ++i) {
+    j["per_keypoint"][k.names[i]] = {{"mean_mm", k.mean_mm[i]}, {"max_mm", k.max_mm[i]}};
+  }
+  return j;
 }
 
 // The --json line.
@@ -220,6 +242,9 @@ nlohmann::json resultJson(const EvalContext& c, const ModelEvaluation& ours,
   j["synthesis_ms"] = ours.synthesis_ms;
   j["synthesis_new_shape_ms"] = ours.synthesis_new_shape_ms;
   j["projection_ms"] = ours.projection_ms;
+  j["keypoint_mm_mean"] =
+      ours.keypoints.meshes > 0 ? nlohmann::json(ours.keypoints.mean_mm_all) : nlohmann::json();
+  j["keypoints"] = keypointsJson(ours.keypoints);
   nlohmann::json held_out = nlohmann::json::array();
   for (int i : ours.held_out) held_out.push_back(c.db.header.subjects[i].id);
   j["held_out"] = {{"subjects", held_out},

@@ -134,6 +134,7 @@ class Evaluator {
     loadSubjects();
     fitShapes();
     seenPoses();
+    keypointErrors();
     novelPoses();
     result_.reconstruction_seen = recon_seen_.stats();
     result_.transfer_seen = transfer_seen_.stats();
@@ -157,6 +158,7 @@ class Evaluator {
   void measure(int a, const Vertices& mesh, const std::vector<Eigen::Quaterniond>& rotations,
                ErrorSet& recon, ErrorSet& transfer, ErrorSet& offsets);
   void seenPoses();
+  void keypointErrors();
   void novelPoses();
   void timeSynthesis();
 
@@ -296,6 +298,42 @@ void Evaluator::measure(int a, const Vertices& mesh,
   transfer.add(rebuilt_, truth_);
   offset_ = subjects_[b].rest + (mesh - subjects_[a].rest);
   offsets.add(offset_, truth_);
+}
+
+// The keypoint regressor on every database mesh of the held-out subjects, against the
+// database's truth of the keypoints both name.
+void Evaluator::keypointErrors() {
+  if (!model_.hasKeypointRegressor() || !db_.hasKeypoints()) return;
+  KeypointErrors& e = result_.keypoints;
+  std::vector<std::pair<int, int>> pairs;  // (model keypoint, database keypoint)
+  for (size_t d = 0; d < h_.keypoint_names.size(); ++d) {
+    const int k = model_.keypointIndex(h_.keypoint_names[d]);
+    if (k < 0) continue;
+    pairs.emplace_back(k, static_cast<int>(d));
+    e.names.push_back(h_.keypoint_names[d]);
+  }
+  if (pairs.empty()) return;
+  e.mean_mm.assign(pairs.size(), 0);
+  e.max_mm.assign(pairs.size(), 0);
+  for (int a = 0; a < H_; ++a) {
+    const int j = subjects_[a].index;
+    for (size_t p = 0; p < h_.pose_names.size(); ++p) {
+      if (!h_.present[j][p] || db_.keypoints[j][p].rows() == 0) continue;
+      ++e.meshes;
+      for (size_t i = 0; i < pairs.size(); ++i) {
+        const double mm = 1000 * (model_.keypoint(db_.meshes[j][p], pairs[i].first) -
+                                  db_.keypoints[j][p].row(pairs[i].second).transpose())
+                                     .norm();
+        e.mean_mm[i] += mm;
+        e.max_mm[i] = std::max(e.max_mm[i], mm);
+      }
+    }
+  }
+  if (e.meshes == 0) return;
+  for (double& m : e.mean_mm) {
+    m /= e.meshes;
+    e.mean_mm_all += m / static_cast<double>(pairs.size());
+  }
 }
 
 // Seen: the database's meshes of the held-out subjects.

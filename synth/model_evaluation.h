@@ -15,6 +15,8 @@
 // rest mesh), for A, B in H, against B's exact mesh in exactly A's bone rotations; the
 // vertex-offset baseline B_rest + (A_posed - A_rest) is measured on the same pairs.
 // Biometrics: each held-out subject's shape from its rest mesh, measured two ways (below).
+// Keypoints: the model's keypoint regressor (BilinearModel::keypoint) on every database
+// mesh of H, against the database's skeleton truth (when both exist).
 // Units: millimetres for errors, centimetres / kilograms for biometrics.
 #pragma once
 
@@ -54,6 +56,14 @@ struct BiometricErrors {
   int subjects = 0;  // 0: not measured (no regressor in the model)
 };
 
+// Distances of the regressed keypoints from the database's truth, per keypoint.
+struct KeypointErrors {
+  std::vector<std::string> names;
+  std::vector<double> mean_mm, max_mm;  // per keypoint
+  double mean_mm_all = 0;               // the mean over keypoints and meshes
+  int meshes = 0;  // 0: not measured (no regressor in the model, or no truth in the database)
+};
+
 struct ModelEvaluation {
   ErrorStats reconstruction_seen, transfer_seen, offset_transfer_seen;
   ErrorStats reconstruction_novel, transfer_novel, offset_transfer_novel;
@@ -61,6 +71,7 @@ struct ModelEvaluation {
   // on synthesize(x, rest) (model/biometrics.h measureTrackingBody), and predicted from x
   // by the model's linear regressor.
   BiometricErrors measured_biometrics, regressed_biometrics;
+  KeypointErrors keypoints;
   std::vector<int> held_out;             // database subject indices
   std::vector<std::string> novel_poses;  // names of the novel poses used
   double synthesis_ms = 0;               // median, a new pose of a known body

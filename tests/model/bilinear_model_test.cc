@@ -714,7 +714,7 @@ TEST(KeypointTest, RegressorIsConvexAndHoldsOnAHeldOutSubject) {
   for (int k = 0; k < 17; ++k) {
     const auto& weights = model.keypointWeights(k);
     ASSERT_FALSE(weights.empty());
-    EXPECT_LE(weights.size(), 48u);
+    EXPECT_LE(weights.size(), 96u);  // KeypointRegressorOptions::candidates
     double sum = 0;
     for (const auto& [v, x] : weights) {
       EXPECT_GE(x, 0.0);
@@ -733,10 +733,12 @@ TEST(KeypointTest, RegressorIsConvexAndHoldsOnAHeldOutSubject) {
   }
   std::printf("  all keypoints mean %.1f mm (held-out subject, %d poses)\n", e.overall_mean_mm,
               kPoses);
-  EXPECT_LT(e.overall_mean_mm, 15.0);
+  // Measured: 6.1 mm overall; the worst keypoint means 14 mm (hips), 13 mm (eyes), the
+  // worst single error 20 mm (a hip).
+  EXPECT_LT(e.overall_mean_mm, 10.0);
   for (int k = 0; k < 17; ++k) {
-    EXPECT_LT(e.mean_mm[k], 30.0) << cocoKeypointNames()[k];
-    EXPECT_LT(e.max_mm[k], 60.0) << cocoKeypointNames()[k];
+    EXPECT_LT(e.mean_mm[k], 20.0) << cocoKeypointNames()[k];
+    EXPECT_LT(e.max_mm[k], 30.0) << cocoKeypointNames()[k];
   }
   // The regressor holds in any frame: a rigidly moved mesh moves its keypoints with it.
   const Eigen::Isometry3d T = Eigen::Translation3d(0.3, 1, -2) *

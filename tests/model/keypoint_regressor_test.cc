@@ -116,7 +116,7 @@ TEST(KeypointRegressor, RecoversAKnownRegressorAndIsRigidlyEquivariant) {
   }
   // With the default candidates and ridge the fit is still close.
   const KeypointRegressor d = fitKeypointRegressor({"joint"}, pm, pt);
-  EXPECT_LE(d.weights[0].size(), 48u);
+  EXPECT_LE(d.weights[0].size(), 96u);
   EXPECT_NO_THROW(d.check(V, "fit"));
   Vertices mesh, truth;
   sample(mesh, truth);
