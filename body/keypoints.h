@@ -4,8 +4,11 @@
 // side). Definitions, each a point that moves with the shaped, posed body:
 //  - shoulder, elbow, wrist, hip, knee, ankle: the head joint of the MakeHuman bones
 //    upperarm01, lowerarm01, wrist (MakeHuman's hand bone), upperleg01, lowerleg01, foot;
-//  - eye: the tail of the bone eye.L / eye.R, the front of the eyeball (the pupil, where
-//    COCO's annotators click; the bone's head is the eyeball's centre, 3.7 cm behind);
+//  - eye: the most forward vertex of the eyeball helper (materials helper-l-eye /
+//    helper-r-eye) on the unshaped base mesh: the cornea's apex, the pupil's centre,
+//    where COCO's annotators click. (Not the eye bones' joints: eye.L's head is the
+//    eyeball's centre, inside the head, and its tail floats 2 cm in front of the face,
+//    where a regressor of body vertices missed it by 12-15 mm on every body.)
 //  - nose: the tail of the bone special03, which is the base mesh's nose-tip vertex (the
 //    most forward vertex of the head);
 //  - ear: the centroid of the outer ear, a fixed set of base-mesh body vertices chosen
@@ -33,8 +36,8 @@ const std::vector<std::string>& cocoKeypointNames();
 
 class CocoKeypoints {
  public:
-  // Resolves the bones and the ear vertices in `data`; throws embody::Error naming a
-  // bone the skeleton lacks or an ear with no vertices.
+  // Resolves the bones and the eye and ear vertices in `data`; throws embody::Error
+  // naming a bone the skeleton lacks, a missing eye material or an ear with no vertices.
   explicit CocoKeypoints(const MakehumanData& data);
 
   const std::vector<std::string>& names() const { return cocoKeypointNames(); }
@@ -42,14 +45,15 @@ class CocoKeypoints {
   // body.joint_rest, pose). `out` is resized.
   void posed(const ShapedBody& body, const std::vector<Eigen::Isometry3d>& transforms,
              Vertices& out) const;
-  // Which skeleton node keypoint k is (-1 for the ears), and the ears' vertices.
+  // Which skeleton node keypoint k is (-1 for the eyes and ears), and the base-mesh
+  // vertices whose mean it is (empty for the skeleton's).
   int node(int k) const { return node_[k]; }
-  const std::vector<int>& earVertices(bool left) const { return left ? ear_[0] : ear_[1]; }
+  const std::vector<int>& vertices(int k) const { return vertices_[k]; }
 
  private:
-  std::vector<int> node_;    // per keypoint
-  std::vector<int> ear_[2];  // base-mesh vertex ids, left then right
-  SkinWeights ear_skin_[2];
+  std::vector<int> node_;                   // per keypoint
+  std::vector<std::vector<int>> vertices_;  // per keypoint
+  std::vector<SkinWeights> skin_;           // per keypoint, of vertices_
 };
 
 }  // namespace embody

@@ -18,9 +18,8 @@ namespace embody {
 
 struct KeypointRegressorOptions {
   // Vertices a keypoint may use: the `candidates` nearest to it on average over the
-  // training pairs (looked at on up to `selection_samples` evenly spaced pairs). On the
-  // tests' small database 96 gave 6.1 mm mean held-out error over COCO's 17, 48 6.4 mm,
-  // 160 6.1 mm; the ridge below barely mattered (1e-5 to 1e-3).
+  // training pairs (looked at on up to `selection_samples` evenly spaced pairs); 96
+  // measured best on the tests' database (docs/bilinear-model.md).
   int candidates = 96;
   int selection_samples = 256;
   // Tikhonov weight towards small (spread) weights, relative to the normal matrix's mean

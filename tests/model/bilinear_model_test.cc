@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -646,8 +647,7 @@ TEST(KeypointTest, DatabaseKeypointsAreSkeletonTruth) {
     return tail ? b.tail_node : b.head_node;
   };
   const std::vector<std::pair<int, int>> expected = {
-      {0, node("special03", true)},      {1, node("eye.L", true)},
-      {2, node("eye.R", true)},          {5, node("upperarm01.L", false)},
+      {0, node("special03", true)},      {5, node("upperarm01.L", false)},
       {8, node("lowerarm01.R", false)},  {9, node("wrist.L", false)},
       {12, node("upperleg01.R", false)}, {13, node("lowerleg01.L", false)},
       {16, node("foot.R", false)}};
@@ -662,19 +662,31 @@ TEST(KeypointTest, DatabaseKeypointsAreSkeletonTruth) {
   for (int k = 1; k < 17; k += 2) EXPECT_GT(r(k, 0), r(k + 1, 0)) << cocoKeypointNames()[k];
   EXPECT_GT(r(0, 2), r(1, 2));
   EXPECT_GT(r(1, 2), r(3, 2) + 0.05);
+  EXPECT_GT(r(1, 1), r(0, 1) + 0.01);  // the eyes above the nose tip
+  // The eyes are the eyeball helpers' vertices, skinned like the body.
+  const CocoKeypoints definition(data);
+  for (int k : {1, 2}) {
+    ASSERT_EQ(definition.vertices(k).size(), 1u);
+    const int v = definition.vertices(k)[0];
+    EXPECT_GE(v, data.mesh.body_vertex_count);  // a helper vertex
+    EXPECT_LT((r.row(k) - body.rest_vertices.row(v)).norm(), 1e-6);
+  }
   EXPECT_GT(r(3, 1), r(5, 1) + 0.1);
   EXPECT_GT(r(5, 1), r(11, 1) + 0.3);
-  // The ear's point is on the outer ear: within 1.5 cm of the full body's surface.
+  // The eyes' and ears' points are on the face and the outer ear: near the body's
+  // surface (the eyes' a little behind the lids).
   const Vertices& full = body.rest_vertices;
-  for (int k : {3, 4}) {
+  for (int k : {1, 2, 3, 4}) {
     double nearest = 1e9;
     for (int v = 0; v < data.mesh.body_vertex_count; ++v)
       nearest = std::min(nearest, (full.row(v) - r.row(k)).norm());
+    std::printf("  %s: %.1f mm from the body's surface\n", cocoKeypointNames()[k].c_str(),
+                1000 * nearest);
     EXPECT_LT(nearest, 0.015) << k;
   }
 }
 
-// Regressed keypoints on every database mesh of the held-out subject, vs the truth.
+// Regressed keypoints on every database mesh of subject j, vs the truth.
 struct KeypointErrors {
   std::vector<double> mean_mm, max_mm;  // per keypoint
   double overall_mean_mm = 0;
@@ -733,8 +745,35 @@ TEST(KeypointTest, RegressorIsConvexAndHoldsOnAHeldOutSubject) {
   }
   std::printf("  all keypoints mean %.1f mm (held-out subject, %d poses)\n", e.overall_mean_mm,
               kPoses);
-  // Measured: 6.1 mm overall; the worst keypoint means 14 mm (hips), 13 mm (eyes), the
-  // worst single error 20 mm (a hip).
+  {
+    // Timing printouts (no bound): the fit alone over the training pairs, and all 17
+    // keypoints of one mesh.
+    std::vector<const Vertices*> meshes, truth;
+    for (int j : w.train) {
+      for (int p = 0; p < kPoses; ++p) {
+        meshes.push_back(&w.db.meshes[j][p]);
+        truth.push_back(&w.db.keypoints[j][p]);
+      }
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    const KeypointRegressor refit = fitKeypointRegressor(cocoKeypointNames(), meshes, truth);
+    const auto t1 = std::chrono::steady_clock::now();
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (int i = 0; i < 1000; ++i) {
+      for (int k = 0; k < 17; ++k) sum += model.keypoint(w.db.meshes[kHeldOut][i % kPoses], k);
+    }
+    const auto t2 = std::chrono::steady_clock::now();
+    std::printf("  fit: %.1f ms for 17 keypoints over %zu pairs; 17 keypoints of a mesh: %.2f us\n",
+                std::chrono::duration<double, std::milli>(t1 - t0).count(), meshes.size(),
+                std::chrono::duration<double, std::micro>(t2 - t1).count() / 1000);
+    EXPECT_EQ(refit.weights, model.keypointRegressor().weights);  // learn() fits the same
+    EXPECT_TRUE(sum.allFinite());
+  }
+  const KeypointErrors trained = heldOutKeypointErrors(model, w.db, 0);
+  std::printf("  a training subject: all keypoints mean %.1f mm, eyes %.1f mm, hips %.1f mm\n",
+              trained.overall_mean_mm, trained.mean_mm[1], trained.mean_mm[11]);
+  // Measured: 4.6 mm overall; the worst keypoint means 14 mm (hips), 10 mm (shoulders),
+  // the worst single error 20 mm (a hip).
   EXPECT_LT(e.overall_mean_mm, 10.0);
   for (int k = 0; k < 17; ++k) {
     EXPECT_LT(e.mean_mm[k], 20.0) << cocoKeypointNames()[k];
