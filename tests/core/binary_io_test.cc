@@ -52,6 +52,24 @@ TEST(BinaryIo, ErrorsNameTheFileAndTheFormat) {
             "x.bin: truncated embody database (reading the version)");
 }
 
+// A tag with `oldest` reads every version from oldest to version and says which it read.
+TEST(BinaryIo, ReadersAcceptAVersionRange) {
+  constexpr FormatTag kRange{"EMBODYMD", 3, "embody model", 2};
+  for (uint32_t v : {1u, 2u, 3u, 4u}) {
+    std::ostringstream out;
+    writeTag(out, FormatTag{"EMBODYMD", v, "embody model"});
+    std::istringstream in(out.str());
+    if (v == 2 || v == 3) {
+      EXPECT_EQ(readTag(in, kRange, "x.bin"), v);
+      ByteReader r(out.str(), "x.bin");
+      EXPECT_EQ(r.getTag(kRange), v);
+    } else {
+      EXPECT_EQ(errorOf(out.str(), kRange), "x.bin: embody model version " + std::to_string(v) +
+                                                ", this build reads versions 2 to 3");
+    }
+  }
+}
+
 TEST(Uniform53, IsTheTopBitsOfTheEngine) {
   struct Fixed {
     uint64_t value;
