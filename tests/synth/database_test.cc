@@ -6,6 +6,7 @@
 
 #include <fstream>
 
+#include "body/keypoints.h"
 #include "body/paths.h"
 #include "core/error.h"
 #include "synth/database_builder.h"
@@ -54,6 +55,19 @@ TEST(Database, RoundTripsAndIsDeterministic) {
   for (int v = 0; v < n; v += 101) {
     const Eigen::RowVector3d expected = body.rest_vertices.row(db.header.full_vertex[v]);
     EXPECT_LT((db.meshes[0][0].row(v) - expected).norm(), 1e-6);
+  }
+  // COCO's keypoints of every pair (body/keypoints.h; the model's tests check what they
+  // are), in the rest pose within the body's bounding box.
+  ASSERT_EQ(db.header.keypoint_names, cocoKeypointNames());
+  for (size_t s = 0; s < db.keypoints.size(); ++s) {
+    for (size_t p = 0; p < db.keypoints[s].size(); ++p) EXPECT_EQ(db.keypoints[s][p].rows(), 17);
+  }
+  const Vertices& mesh = db.meshes[0][0];
+  for (int k = 0; k < 17; ++k) {
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_GE(db.keypoints[0][0](k, c), mesh.col(c).minCoeff()) << k;
+      EXPECT_LE(db.keypoints[0][0](k, c), mesh.col(c).maxCoeff()) << k;
+    }
   }
   // A subject's measurements are stored with it.
   EXPECT_NE(db.header.subjects[0].measurements_json.find("height_m"), std::string::npos);
