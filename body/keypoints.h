@@ -4,7 +4,7 @@
 // side). Definitions, each a point that moves with the shaped, posed body:
 //  - shoulder, elbow, wrist, hip, knee, ankle: the head joint of the MakeHuman bones
 //    upperarm01, lowerarm01, wrist (MakeHuman's hand bone), upperleg01, lowerleg01, foot;
-//  - eye: the most forward vertex of the eyeball helper (materials helper-l-eye /
+//  - eye: the most forward (+z) vertex of the eyeball helper (materials helper-l-eye /
 //    helper-r-eye) on the unshaped base mesh: the cornea's apex, the pupil's centre,
 //    where COCO's annotators click. (Not the eye bones' joints: eye.L's head is the
 //    eyeball's centre, inside the head, and its tail floats 2 cm in front of the face,
@@ -13,9 +13,9 @@
 //    most forward vertex of the head);
 //  - ear: the centroid of the outer ear, a fixed set of base-mesh body vertices chosen
 //    on the unshaped body (above the head joint, at most 1.5 cm above the eyes' centres,
-//    more than kEarMinHalfWidthM from the mid-plane x = 0: the skull there is at most
-//    7.4 cm wide), shaped and skinned like the body. It lies over the concha, about 1 cm
-//    lateral of the ear canal's entrance: the ear as an image shows it.
+//    more than kEarMinHalfWidthM from the mid-plane x = 0, where the skull reaches at
+//    most 7.4 cm from it: about 105 vertices each side), shaped and skinned like the body. It lies
+//    over the concha, about 1 cm lateral of the ear canal's entrance: the ear as an image shows it.
 #pragma once
 
 #include <string>
