@@ -73,6 +73,15 @@ BodyPoint bodyPoint(const BilinearModel& model, Marker marker) {
   if (vertex >= 0) {
     point.vertices = {vertex};
     point.weights = {1.0};
+    return point;
+  }
+  // COCO's keypoints: the model's regressor, a fixed weighted mean of vertices.
+  const int k =
+      model.hasKeypointRegressor() ? model.keypointIndex(std::string(markerName(marker))) : -1;
+  if (k < 0) return point;
+  for (const auto& [v, w] : model.keypointWeights(k)) {
+    point.vertices.push_back(v);
+    point.weights.push_back(w);
   }
   return point;
 }
@@ -103,7 +112,18 @@ void ImageFitOptions::Check() const {
 }
 
 struct ImageFitter::Impl {
-  explicit Impl(const BilinearModel& m) : model(m), laplace(m.vertexCount(), m.triangles()) {}
+  explicit Impl(const BilinearModel& m)
+      : model(m), laplace(m.vertexCount(), m.triangles(), keypointVertexSets(m)) {}
+
+  // The Laplace deformation couples a multi-vertex point's vertices in its fixed pattern.
+  static std::vector<std::vector<int>> keypointVertexSets(const BilinearModel& m) {
+    std::vector<std::vector<int>> sets;
+    for (int marker = 0; marker < kMarkerCount; ++marker) {
+      const BodyPoint point = bodyPoint(m, static_cast<Marker>(marker));
+      if (point.vertices.size() > 1) sets.push_back(point.vertices);
+    }
+    return sets;
+  }
 
   const BilinearModel& model;
   BilinearModel::Workspace workspace;
@@ -151,8 +171,8 @@ void ImageFitter::Impl::prepareImage(ImageState& s, const FitImage& image, int i
   }
   if (s.markers.size() < 3) {
     throw Error(s.name + ": " + std::to_string(s.markers.size()) +
-                " markers the model can place; the fit needs at least 3 (head_top, left_hand, "
-                "right_hand, left_foot, right_foot, pelvis)");
+                " markers the model can place; the fit needs at least 3 (its anchors, and COCO's "
+                "keypoints when the model has a keypoint regressor)");
   }
 }
 

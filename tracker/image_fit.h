@@ -111,8 +111,9 @@ struct ImageFitResult {
 };
 
 // The body point a marker names, as a weighted mean of mesh vertices: the model's anchor
-// vertex (model/bilinear_model.h ModelMarkers) for head_top, hands, feet and pelvis.
-// Empty when the model cannot place it.
+// vertex (model/bilinear_model.h ModelMarkers) for head_top, hands, feet and pelvis; the
+// model's keypoint regressor for COCO's keypoints. Empty when the model cannot place it
+// (a model file without a regressor).
 struct BodyPoint {
   std::vector<int> vertices;
   std::vector<double> weights;  // >= 0, sum 1
