@@ -21,8 +21,6 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // Levenberg-Marquardt solver never touches the heap.
 constexpr int kMaxParams = 11;
 using ParamVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxParams, 1>;
-using ParamMatrix =
-    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxParams, kMaxParams>;
 using PointJacobian = Eigen::Matrix<double, 2, Eigen::Dynamic, 0, 2, kMaxParams>;
 
 std::string str(double value) {
@@ -129,52 +127,58 @@ double totalCost(const Model& model, const Data& data, double huber_px) {
   return cost;
 }
 
-template <typename Model>
-void normalEquations(const Model& model, const Data& data, double huber_px, ParamMatrix& H,
-                     ParamVector& g) {
-  const int n = model.numParams();
-  H.setZero(n, n);
-  g.setZero(n);
+// Gauss-Newton normal equations J^T W J and gradient J^T W r with IRLS weights; N is the
+// number of parameters, known at compile time so the per-point products are fixed-size.
+template <int N, typename Model>
+void normalEquations(const Model& model, const Data& data, double huber_px,
+                     Eigen::Matrix<double, N, N>& H, Eigen::Matrix<double, N, 1>& g) {
+  H.setZero();
+  g.setZero();
   Eigen::Vector2d r;
-  PointJacobian J(2, n);
+  PointJacobian J(2, N);
+  Eigen::Matrix<double, 2, N> Jf;
   for (int i = 0; i < data.size(); ++i) {
     const double w = data.weight(i);
     if (w == 0) continue;
     if (!model.residual(i, r, &J)) continue;
     const double wi = w * robustWeight(r.squaredNorm(), huber_px);
-    H.noalias() += wi * J.transpose() * J;
-    g.noalias() += wi * J.transpose() * r;
+    Jf = J.template leftCols<N>();
+    // Fixed-size lazy products: Eigen's rank update would go through its GEMM kernel.
+    H.noalias() += (wi * Jf.transpose()).lazyProduct(Jf);
+    g.noalias() += wi * Jf.transpose() * r;
   }
 }
 
-double conditioningOf(const ParamMatrix& H) {
-  const int n = static_cast<int>(H.rows());
-  ParamVector d(n);
-  for (int k = 0; k < n; ++k) {
+template <int N>
+double conditioningOf(const Eigen::Matrix<double, N, N>& H) {
+  Eigen::Matrix<double, N, 1> d;
+  for (int k = 0; k < N; ++k) {
     if (!(H(k, k) > 0)) return 0;
     d(k) = 1 / std::sqrt(H(k, k));
   }
-  const ParamMatrix C = d.asDiagonal() * H * d.asDiagonal();
-  Eigen::SelfAdjointEigenSolver<ParamMatrix> eigen(C, Eigen::EigenvaluesOnly);
-  const double lo = eigen.eigenvalues()(0), hi = eigen.eigenvalues()(n - 1);
+  const Eigen::Matrix<double, N, N> C = d.asDiagonal() * H * d.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, N, N>> eigen(C, Eigen::EigenvaluesOnly);
+  const double lo = eigen.eigenvalues()(0), hi = eigen.eigenvalues()(N - 1);
   if (!(hi > 0) || !(lo > 0)) return 0;
   return std::sqrt(lo / hi);
 }
 
-template <typename Model>
-SolverResult levenbergMarquardt(Model& model, const Data& data, double huber_px,
-                                int max_iterations) {
+template <int N, typename Model>
+SolverResult levenbergMarquardtN(Model& model, const Data& data, double huber_px,
+                                 int max_iterations) {
   SolverResult result;
   result.cost = totalCost(model, data, huber_px);
-  const int n = model.numParams();
-  ParamMatrix H(n, n), A(n, n);
-  ParamVector g(n), delta(n);
+  Eigen::Matrix<double, N, N> H, A;
+  Eigen::Matrix<double, N, 1> g, delta;
+  // Zero-padded to the capacity: the model reads only its own N entries.
+  ParamVector step = ParamVector::Zero(kMaxParams);
   double lambda = 1e-3;
   if (std::isfinite(result.cost)) {
     for (int iteration = 0; iteration < max_iterations; ++iteration) {
-      normalEquations(model, data, huber_px, H, g);
+      normalEquations<N>(model, data, huber_px, H, g);
       result.iterations = iteration + 1;
-      if (result.cost <= 1e-24 || g.lpNorm<Eigen::Infinity>() <= 1e-14 * (1 + result.cost)) {
+      if (result.cost <= 1e-24 ||
+          g.template lpNorm<Eigen::Infinity>() <= 1e-14 * (1 + result.cost)) {
         result.converged = true;
         break;
       }
@@ -182,14 +186,15 @@ SolverResult levenbergMarquardt(Model& model, const Data& data, double huber_px,
       double new_cost = kInf;
       for (int attempt = 0; attempt < 12 && !accepted; ++attempt) {
         A = H;
-        for (int k = 0; k < n; ++k) A(k, k) += lambda * H(k, k) + 1e-12 * (1 + H(k, k));
+        for (int k = 0; k < N; ++k) A(k, k) += lambda * H(k, k) + 1e-12 * (1 + H(k, k));
         delta = -A.ldlt().solve(g);
         if (!delta.allFinite()) {
           lambda *= 10;
           continue;
         }
         Model trial = model;
-        trial.apply(delta);
+        step.template head<N>() = delta;
+        trial.apply(step);
         new_cost = totalCost(trial, data, huber_px);
         if (new_cost < result.cost) {
           model = trial;
@@ -211,9 +216,32 @@ SolverResult levenbergMarquardt(Model& model, const Data& data, double huber_px,
       }
     }
   }
-  normalEquations(model, data, 0.0, H, g);
-  result.conditioning = conditioningOf(H);
+  normalEquations<N>(model, data, 0.0, H, g);
+  result.conditioning = conditioningOf<N>(H);
   return result;
+}
+
+template <typename Model>
+SolverResult levenbergMarquardt(Model& model, const Data& data, double huber_px,
+                                int max_iterations) {
+  switch (model.numParams()) {
+    case 3:
+      return levenbergMarquardtN<3>(model, data, huber_px, max_iterations);
+    case 6:
+      return levenbergMarquardtN<6>(model, data, huber_px, max_iterations);
+    case 7:
+      return levenbergMarquardtN<7>(model, data, huber_px, max_iterations);
+    case 8:
+      return levenbergMarquardtN<8>(model, data, huber_px, max_iterations);
+    case 9:
+      return levenbergMarquardtN<9>(model, data, huber_px, max_iterations);
+    case 10:
+      return levenbergMarquardtN<10>(model, data, huber_px, max_iterations);
+    case 11:
+      return levenbergMarquardtN<11>(model, data, huber_px, max_iterations);
+    default:
+      throw Error("levenbergMarquardt: unsupported parameter count");
+  }
 }
 
 template <typename Model>
@@ -489,22 +517,6 @@ CameraFit refine(const ImageCamera& initial, const Data& data,
   return fit;
 }
 
-// Appends row `a` to the upper triangular R of a QR factorisation by Givens rotations, so
-// the DLT's singular values come from the design matrix itself (not A^T A, whose condition
-// is squared) without storing it.
-void appendRow(Eigen::Matrix<double, 12, 12>& R, Eigen::Matrix<double, 1, 12> a) {
-  for (int k = 0; k < 12; ++k) {
-    if (a(k) == 0) continue;
-    const double r = std::hypot(R(k, k), a(k));
-    const double c = R(k, k) / r, s = a(k) / r;
-    for (int j = k; j < 12; ++j) {
-      const double rk = R(k, j), ak = a(j);
-      R(k, j) = c * rk + s * ak;
-      a(j) = -s * rk + c * ak;
-    }
-  }
-}
-
 }  // namespace
 
 // ---------------------------------------------------------------------------------------
@@ -605,6 +617,8 @@ CameraFit fitOrthographicCamera(const std::vector<Eigen::Vector3d>& points_in_wo
   const bool mirror_allowed = !options.up_prior || isUpright(mirror.model.R, up) || !best_upright;
   const double tolerance =
       std::max(options.ambiguity_rms_px, (options.ambiguity_ratio - 1) * fit.rms_px);
+  fit.mirror_rms_px = mirror_rms;
+  fit.mirror_camera = toOrthographicCamera(mirror.model, data, width, height);
   if (distinct && mirror_allowed && mirror_rms - fit.rms_px < tolerance) {
     fit.ambiguous = true;
     fit.mirror_camera = toOrthographicCamera(mirror.model, data, width, height);
@@ -692,25 +706,35 @@ Eigen::Matrix<double, 3, 4> solveDlt(const std::vector<Eigen::Vector3d>& points_
   if (shape.eigenvalues()(0) <= 1e-12 * shape.eigenvalues()(2))
     throw Error("solveDlt: the points are coplanar");
 
-  // Eq. 11: x cross P X = 0 gives two independent rows per point.
-  Eigen::Matrix<double, 12, 12> R = Eigen::Matrix<double, 12, 12>::Zero();
-  Eigen::Matrix<double, 1, 12> row;
+  // Eq. 11: x cross P X = 0 gives two independent rows per point, [0, -X, y X] and
+  // [X, 0, -x X] (X homogeneous, 1x4 blocks). A^T A is made of four weighted 4x4 moments,
+  // accumulated without storing A; in Hartley's normalised coordinates it is well enough
+  // conditioned for its eigenvectors, and its eigenvalues are A's squared singular values.
+  Eigen::Matrix4d S0 = Eigen::Matrix4d::Zero(), Sx = S0, Sy = S0, Sr = S0;
   for (int i = 0; i < data.size(); ++i) {
-    const double w = std::sqrt(data.weight(i));
+    const double w = data.weight(i);
     if (w == 0) continue;
     const Eigen::Vector4d X = ((data.points[i] - x_mean) * x_scale).homogeneous();
     const Eigen::Vector2d u = (data.pixels[i] - u_mean) * u_scale;
-    row << Eigen::RowVector4d::Zero(), -w * X.transpose(), w * u.y() * X.transpose();
-    appendRow(R, row);
-    row << w * X.transpose(), Eigen::RowVector4d::Zero(), -w * u.x() * X.transpose();
-    appendRow(R, row);
+    const Eigen::Matrix4d XX = w * X * X.transpose();
+    S0 += XX;
+    Sx += u.x() * XX;
+    Sy += u.y() * XX;
+    Sr += u.squaredNorm() * XX;
   }
-  Eigen::JacobiSVD<Eigen::Matrix<double, 12, 12>> svd(R, Eigen::ComputeFullV);
-  const auto& sigma = svd.singularValues();  // descending
-  if (!(sigma(10) > degenerate_singular_ratio * sigma(0)))
+  Eigen::Matrix<double, 12, 12> AtA = Eigen::Matrix<double, 12, 12>::Zero();
+  AtA.block<4, 4>(0, 0) = S0;
+  AtA.block<4, 4>(4, 4) = S0;
+  AtA.block<4, 4>(0, 8) = AtA.block<4, 4>(8, 0) = -Sx;
+  AtA.block<4, 4>(4, 8) = AtA.block<4, 4>(8, 4) = -Sy;
+  AtA.block<4, 4>(8, 8) = Sr;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 12, 12>> eigen(AtA);
+  const auto& lambda = eigen.eigenvalues();  // ascending
+  const double second_smallest = std::sqrt(std::max(lambda(1), 0.0) / lambda(11));
+  if (!(second_smallest > degenerate_singular_ratio))
     throw Error("solveDlt: the correspondences are degenerate (second smallest singular value " +
-                str(sigma(10) / sigma(0)) + " of the largest; coplanar or repeated points?)");
-  const Eigen::Matrix<double, 12, 1> p = svd.matrixV().col(11);
+                str(second_smallest) + " of the largest; coplanar or repeated points?)");
+  const Eigen::Matrix<double, 12, 1> p = eigen.eigenvectors().col(0);
   Eigen::Matrix<double, 3, 4> P_normalised;
   P_normalised << p.segment<4>(0).transpose(), p.segment<4>(4).transpose(),
       p.segment<4>(8).transpose();

@@ -55,7 +55,7 @@ struct OrthographicFitOptions {
   int max_iterations = 50;  // per start
   // The mirrored solution counts as ambiguous when its RMS exceeds the best's by less than
   // max(ambiguity_rms_px, (ambiguity_ratio - 1) * best RMS).
-  double ambiguity_rms_px = 1.0;
+  double ambiguity_rms_px = 2.0;
   double ambiguity_ratio = 1.5;
 
   // Throws embody::Error naming the first bad field.
@@ -103,7 +103,7 @@ struct PerspectiveFitOptions {
   // The DLT is rejected as degenerate when the second smallest singular value of its
   // (normalised) design matrix is below this fraction of the largest: the solution is
   // then not unique (coplanar or collinear points, too few distinct points).
-  double degenerate_singular_ratio = 1e-7;
+  double degenerate_singular_ratio = 1e-6;
 
   // Throws embody::Error naming the first bad field.
   void Check() const;
@@ -116,7 +116,7 @@ struct PerspectiveFitOptions {
 Eigen::Matrix<double, 3, 4> solveDlt(const std::vector<Eigen::Vector3d>& points_in_world,
                                      const std::vector<Eigen::Vector2d>& pixels,
                                      const std::vector<double>& weights,
-                                     double degenerate_singular_ratio = 1e-7);
+                                     double degenerate_singular_ratio = 1e-6);
 
 // RQ decomposition P = lambda K [R | t] (lambda != 0 of either sign): K upper triangular
 // with positive diagonal and K(2,2) = 1, R a rotation (det +1), the camera in front of
