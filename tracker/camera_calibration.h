@@ -40,8 +40,10 @@ struct CameraFit {
   // way about the image plane, e.g. yawed left instead of right) fits about as well as
   // `camera`, as it does for a nearly coplanar marker set; the caller should try both.
   bool ambiguous = false;
-  ImageCamera mirror_camera;  // that mirrored solution, refined (when ambiguous)
-  double mirror_rms_px = 0;   // its RMS reprojection error (when ambiguous)
+  // That mirrored solution, refined, and its RMS (filled by every rotation-estimating
+  // orthographic fit; `ambiguous` says whether it is a real alternative).
+  ImageCamera mirror_camera;
+  double mirror_rms_px = 0;
 };
 
 struct OrthographicFitOptions {
