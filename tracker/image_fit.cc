@@ -232,6 +232,7 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
   s.out.y = model.restPose();
   s.out.world_from_body = Eigen::Isometry3d::Identity();
   s.out.mesh = mean_body;
+  s.body = mean_body;  // the body frame's mean body: the first iteration's change is from it
   s.matcher.setImage(s.silhouette, s.out.camera, s.input->valid_region, o.correspondences);
 }
 
@@ -400,10 +401,7 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
       // unknown the body and the camera may still slide together along the view.
       std::swap(s.body, s.body_previous);
       model.synthesize(result.x, s.out.y, m.workspace, s.body);
-      record.change_m = std::max(record.change_m, s.body_previous.rows() == s.body.rows()
-                                                      ? meanDisplacement(s.body, s.body_previous)
-                                                  : s.body.rows() ? 1.0
-                                                                  : 0.0);
+      record.change_m = std::max(record.change_m, meanDisplacement(s.body, s.body_previous));
       // Step 4 (perspective iterations), then the figures of the new body and camera.
       if (perspective_now) {
         m.measure(s, options, marker_sq, marker_n, silhouette_sq, silhouette_n);
