@@ -61,7 +61,8 @@ TEST(BinaryIo, ReadersAcceptAVersionRange) {
     std::istringstream in(out.str());
     if (v == 2 || v == 3) {
       EXPECT_EQ(readTag(in, kRange, "x.bin"), v);
-      ByteReader r(out.str(), "x.bin");
+      const std::string bytes = out.str();  // the reader keeps a reference to its data
+      ByteReader r(bytes, "x.bin");
       EXPECT_EQ(r.getTag(kRange), v);
     } else {
       EXPECT_EQ(errorOf(out.str(), kRange), "x.bin: embody model version " + std::to_string(v) +
