@@ -298,6 +298,22 @@ struct OrthographicModel {
   }
 };
 
+// The weighted centroids of the points and of their pixels, and the total weight
+// (positive: checkData ensures it).
+double weightedCentroids(const Data& data, Eigen::Vector3d& x_mean, Eigen::Vector2d& u_mean) {
+  double weight = 0;
+  x_mean.setZero();
+  u_mean.setZero();
+  for (int i = 0; i < data.size(); ++i) {
+    weight += data.weight(i);
+    x_mean += data.weight(i) * data.points[i];
+    u_mean += data.weight(i) * data.pixels[i];
+  }
+  x_mean /= weight;
+  u_mean /= weight;
+  return weight;
+}
+
 // Least-squares scale and offset for a given rotation (weighted, closed form). A
 // non-positive scale (the rotation faces the wrong way) falls back to the ratio of spreads.
 void fitScaleAndOffset(const Data& data, OrthographicModel& model) {
@@ -329,16 +345,9 @@ void fitScaleAndOffset(const Data& data, OrthographicModel& model) {
 // The affine camera u = A X + b by weighted least squares and its nearest scaled rotation
 // (rows of A orthonormalised by SVD). Only when the points span 3D well.
 bool affineStart(const Data& data, Eigen::Matrix3d& R) {
-  double weight = 0;
-  Eigen::Vector3d x_mean = Eigen::Vector3d::Zero();
-  Eigen::Vector2d u_mean = Eigen::Vector2d::Zero();
-  for (int i = 0; i < data.size(); ++i) {
-    weight += data.weight(i);
-    x_mean += data.weight(i) * data.points[i];
-    u_mean += data.weight(i) * data.pixels[i];
-  }
-  x_mean /= weight;
-  u_mean /= weight;
+  Eigen::Vector3d x_mean;
+  Eigen::Vector2d u_mean;
+  weightedCentroids(data, x_mean, u_mean);
   Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
   Eigen::Matrix<double, 2, 3> C = Eigen::Matrix<double, 2, 3>::Zero();
   for (int i = 0; i < data.size(); ++i) {
@@ -678,16 +687,9 @@ Eigen::Matrix<double, 3, 4> solveDlt(const std::vector<Eigen::Vector3d>& points_
   checkData(where, data, 6, "the DLT");
 
   // Hartley normalisation: centroids at the origin, mean distances sqrt(2) and sqrt(3).
-  double weight = 0;
-  Eigen::Vector3d x_mean = Eigen::Vector3d::Zero();
-  Eigen::Vector2d u_mean = Eigen::Vector2d::Zero();
-  for (int i = 0; i < data.size(); ++i) {
-    weight += data.weight(i);
-    x_mean += data.weight(i) * data.points[i];
-    u_mean += data.weight(i) * data.pixels[i];
-  }
-  x_mean /= weight;
-  u_mean /= weight;
+  Eigen::Vector3d x_mean;
+  Eigen::Vector2d u_mean;
+  const double weight = weightedCentroids(data, x_mean, u_mean);
   double x_spread = 0, u_spread = 0;
   Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
   for (int i = 0; i < data.size(); ++i) {
