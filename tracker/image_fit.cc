@@ -34,6 +34,7 @@ struct ImageState {
   FittedImage out;
   Vertices deformed;
   Vertices body, body_previous;  // the posed body in its own frame (no global motion)
+  bool matched = false;          // pairs, markers and IoU are of the current body and camera
 };
 
 }  // namespace
@@ -145,8 +146,9 @@ struct ImageFitter::Impl {
   void startOrthographic(ImageState& s, const ImageFitOptions& o);
   void addConstraints(ImageState& s, const ImageFitOptions& o);
   void updateCamera(ImageState& s, bool to_perspective, const ImageFitOptions& o);
-  void measure(ImageState& s, const ImageFitOptions& o, double& marker_sq, int& marker_n,
-               double& silhouette_sq, int& silhouette_n);
+  // The current body under the current camera: its footprint, ICP pairs, where it puts
+  // the markers, and the IoU. Run once after each change of the body or the camera.
+  void match(ImageState& s, const ImageFitOptions& o);
 };
 
 void ImageFitter::Impl::prepareImage(ImageState& s, const FitImage& image, int index,
@@ -298,22 +300,15 @@ void ImageFitter::Impl::updateCamera(ImageState& s, bool to_perspective, const I
   s.out.camera_rms_px = fit.rms_px;
 }
 
-void ImageFitter::Impl::measure(ImageState& s, const ImageFitOptions& o, double& marker_sq,
-                                int& marker_n, double& silhouette_sq, int& silhouette_n) {
+void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
   s.model_silhouette.compute(s.out.mesh, model.triangles(), s.out.camera, o.model_silhouette);
   s.matcher.match(s.model_silhouette.outline(), s.pairs);
-  for (const SilhouetteCorrespondence& pair : s.pairs) {
-    silhouette_sq += pair.signed_distance_px * pair.signed_distance_px;
-    ++silhouette_n;
-  }
   s.out.markers.clear();
   for (size_t i = 0; i < s.markers.size(); ++i) {
     FittedMarker m;
     m.marker = s.markers[i].marker;
     m.given_px = s.markers[i].pixel;
     m.fitted_px = s.out.camera.project(s.points[i].evaluate(s.out.mesh));
-    marker_sq += (m.fitted_px - m.given_px).squaredNorm();
-    ++marker_n;
     s.out.markers.push_back(m);
   }
   cv::Mat model_mask = s.model_silhouette.mask();
@@ -323,6 +318,7 @@ void ImageFitter::Impl::measure(ImageState& s, const ImageFitOptions& o, double&
     model_mask = full;
   }
   s.out.iou = silhouetteIoU(model_mask, s.input->mask, s.input->valid_region);
+  s.matched = true;
 }
 
 void ImageFitter::Impl::holdHeight(double height_m) {
@@ -372,12 +368,10 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
     ImageFitIteration record;
     // Steps 1-2 and the pose of step 3, image by image.
     for (ImageState& s : states) {
-      double ignored_sq = 0, ignored_sil = 0;
-      int ignored_n = 0, ignored_sil_n = 0;
-      m.measure(s, options, ignored_sq, ignored_n, ignored_sil, ignored_sil_n);
+      if (!s.matched) m.match(s, options);
       if (perspective_now && !s.out.camera.isPerspective()) {
         m.updateCamera(s, true, options);
-        m.measure(s, options, ignored_sq, ignored_n, ignored_sil, ignored_sil_n);
+        m.match(s, options);
       }
       m.addConstraints(s, options);
       if (!m.laplace.solve(s.out.mesh, m.constraints, s.deformed)) {
@@ -386,14 +380,12 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
       model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
     }
     // Step 3's shape: one x for every image.
-    m.evidence = ShapeEvidence();
+    m.evidence.reset(model.shapeComponentCount());
     for (ImageState& s : states) {
       model.addShapeEvidence(s.deformed, s.out.y, result.x, m.workspace, m.evidence);
     }
     if (options.scale == ScaleReference::kPersonHeight) m.holdHeight(options.person_height_m);
     result.x = model.solveShape(m.evidence, options.shape_prior_weight);
-    double marker_sq = 0, silhouette_sq = 0, iou_sum = 0;
-    int marker_n = 0, silhouette_n = 0;
     for (ImageState& s : states) {
       model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
       model.synthesize(result.x, s.out.y, s.out.world_from_body, m.workspace, s.out.mesh);
@@ -402,16 +394,25 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
       std::swap(s.body, s.body_previous);
       model.synthesize(result.x, s.out.y, m.workspace, s.body);
       record.change_m = std::max(record.change_m, meanDisplacement(s.body, s.body_previous));
-      // Step 4 (perspective iterations), then the figures of the new body and camera.
+      m.match(s, options);
+      // Step 4 (perspective iterations): the new body calibrates the camera.
       if (perspective_now) {
-        m.measure(s, options, marker_sq, marker_n, silhouette_sq, silhouette_n);
         m.updateCamera(s, true, options);
-        marker_sq = silhouette_sq = 0;
-        marker_n = silhouette_n = 0;
+        m.match(s, options);
       }
     }
-    for (ImageState& s : states) {
-      m.measure(s, options, marker_sq, marker_n, silhouette_sq, silhouette_n);
+    // The figures of the new bodies and cameras (what the next iteration starts from).
+    double marker_sq = 0, silhouette_sq = 0, iou_sum = 0;
+    int marker_n = 0, silhouette_n = 0;
+    for (const ImageState& s : states) {
+      for (const SilhouetteCorrespondence& pair : s.pairs) {
+        silhouette_sq += pair.signed_distance_px * pair.signed_distance_px;
+        ++silhouette_n;
+      }
+      for (const FittedMarker& fm : s.out.markers) {
+        marker_sq += (fm.fitted_px - fm.given_px).squaredNorm();
+        ++marker_n;
+      }
       iou_sum += s.out.iou;
     }
     record.marker_rms_px = marker_n ? std::sqrt(marker_sq / marker_n) : 0.0;

@@ -33,13 +33,25 @@ const BilinearModel* defaultModel() {
                  << ": scripts/setup.sh builds it";              \
   }
 
+// The scene of the one-view tests: a body turned 0.2 rad from the camera.
+FitScene turnedBody(const BilinearModel& model) {
+  FitSceneOptions options;
+  options.yaw_rad = 0.2;
+  options.seed = 3;
+  return renderFitScene(model, options);
+}
+
+Vertices restMesh(const BilinearModel& model, const ShapeCoefficients& x) {
+  BilinearModel::Workspace workspace;
+  Vertices rest;
+  model.synthesize(x, model.restPose(), workspace, rest);
+  return rest;
+}
+
 TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
   REQUIRE_DEFAULT_MODEL();
   const BilinearModel& model = *defaultModel();
-  FitSceneOptions scene_options;
-  scene_options.yaw_rad = 0.2;
-  scene_options.seed = 3;
-  const FitScene scene = renderFitScene(model, scene_options);
+  const FitScene scene = turnedBody(model);
   ImageFitter fitter(model);
   ImageFitOptions options;
   const ImageFitResult result = fitter.fit({scene.image}, options);
@@ -58,9 +70,7 @@ TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
   // mesh after removing translation (both are mean-centred) and after scaling to the true
   // stature (silhouettes alone leave the size to the model's prior).
   const double true_height = model.predictMeasurements(scene.x).height_m;
-  BilinearModel::Workspace ws;
-  Vertices true_rest;
-  model.synthesize(scene.x, model.restPose(), ws, true_rest);
+  const Vertices true_rest = restMesh(model, scene.x);
   const double rest_mm = 1e3 * (result.rest_mesh - true_rest).rowwise().norm().mean();
   const double scale = true_height / result.measurements->height_m;
   const double scaled_mm = 1e3 * (scale * result.rest_mesh - true_rest).rowwise().norm().mean();
@@ -80,10 +90,7 @@ TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
 TEST(ImageFitTest, KnownHeightFixesTheSize) {
   REQUIRE_DEFAULT_MODEL();
   const BilinearModel& model = *defaultModel();
-  FitSceneOptions scene_options;
-  scene_options.yaw_rad = 0.2;
-  scene_options.seed = 3;
-  const FitScene scene = renderFitScene(model, scene_options);
+  const FitScene scene = turnedBody(model);
   const double true_height = model.predictMeasurements(scene.x).height_m;
   ImageFitOptions options;
   options.scale = ScaleReference::kPersonHeight;
@@ -93,9 +100,7 @@ TEST(ImageFitTest, KnownHeightFixesTheSize) {
   ASSERT_TRUE(result.measurements);
   EXPECT_EQ(result.scale, ScaleReference::kPersonHeight);
   EXPECT_NEAR(result.measurements->height_m, true_height, 0.01);
-  BilinearModel::Workspace ws;
-  Vertices true_rest;
-  model.synthesize(scene.x, model.restPose(), ws, true_rest);
+  const Vertices true_rest = restMesh(model, scene.x);
   const double rest_mm = 1e3 * (result.rest_mesh - true_rest).rowwise().norm().mean();
   std::cout << "known height: rest mesh " << rest_mm << " mm, weight "
             << result.measurements->weight_kg << " kg (truth "
