@@ -137,15 +137,9 @@ Command addFitCommand(CLI::App& app) {
             ImageFitOptions options = args->options;
             options.use_silhouette = !args->markers_only;
             if (args->orthographic) options.orthographic_iterations = options.max_iterations;
-            const ScaleReference asked = input.resolvedScale();
-            if (asked == ScaleReference::kPersonHeight) {
-              options.scale = asked;
+            options.scale = input.resolvedScale();
+            if (options.scale == ScaleReference::kPersonHeight) {
               options.person_height_m = *input.person_height_m;
-            } else if (asked != ScaleReference::kNone) {
-              std::fprintf(stderr,
-                           "embody fit: warning: the %s scale reference is read but not applied "
-                           "yet; the size comes from the model's prior\n",
-                           scaleReferenceName(asked));
             }
             ImageFitter fitter(model);
             ProgressBar progress(!args->quiet);
@@ -198,6 +192,15 @@ Command addFitCommand(CLI::App& app) {
               image["camera_rms_px"] = fitted.camera_rms_px;
               image["iou"] = fitted.iou;
               image["pose"] = toVector(fitted.y.y);
+              if (fitted.floor) {
+                image["floor"] = {
+                    {"camera_height_m", fitted.floor->camera_height_m},
+                    {"tilt_deg", *fitted.floor->tilt_rad * 180.0 / M_PI},
+                    {"roll_deg", *fitted.floor->roll_rad * 180.0 / M_PI},
+                    {"orientation",
+                     result.scale == ScaleReference::kFloor ? "given" : "estimated from the body"},
+                    {"last_scale_step", fitted.floor_scale}};
+              }
               for (const FittedMarker& m : fitted.markers) {
                 image["markers"][std::string(markerName(m.marker))] = {
                     {"given_px", {m.given_px.x(), m.given_px.y()}},

@@ -13,8 +13,8 @@ namespace embody {
 FitScene renderFitScene(const BilinearModel& model, const FitSceneOptions& options,
                         const PoseCoefficients& pose) {
   if (options.width < 16 || options.height < 16 || !(options.focal_35mm > 0) ||
-      !(options.distance_m > 0) || !(options.shape_sd >= 0) || options.shape_components < 0 ||
-      !(options.marker_noise_px >= 0)) {
+      !(options.distance_m > 0) || !(options.camera_height_m >= 0) || !(options.shape_sd >= 0) ||
+      options.shape_components < 0 || !(options.marker_noise_px >= 0)) {
     throw Error("renderFitScene: an option is out of range");
   }
   Random random(options.seed);
@@ -33,7 +33,14 @@ FitScene renderFitScene(const BilinearModel& model, const FitSceneOptions& optio
   scene.camera = PinholeCamera::fromFocal(options.width, options.height,
                                           options.focal_35mm / 36.0 * options.width);
   const Eigen::Vector3d centre = scene.mesh.colwise().mean().transpose();
-  scene.camera.lookAt(centre + Eigen::Vector3d(0, 0, options.distance_m), centre);
+  const double floor_y = scene.mesh.col(1).minCoeff();
+  Eigen::Vector3d eye = centre + Eigen::Vector3d(0, 0, options.distance_m);
+  if (options.camera_height_m > 0) eye.y() = floor_y + options.camera_height_m;
+  scene.camera.lookAt(eye, centre);
+  const Eigen::Vector3d down = scene.camera.cam_from_world.linear() * -Eigen::Vector3d::UnitY();
+  scene.floor.camera_height_m = eye.y() - floor_y;
+  scene.floor.tilt_rad = std::asin(down.z());
+  scene.floor.roll_rad = std::atan2(down.x(), down.y());
   Renderer renderer;
   RenderOutput out;
   RenderLayer layer;

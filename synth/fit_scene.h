@@ -16,9 +16,12 @@ namespace embody {
 struct FitSceneOptions {
   int width = 640, height = 480;  // pixels
   double focal_35mm = 50.0;       // the lens, 35 mm equivalent
-  double distance_m = 4.5;        // camera to the body's centre, level, looking at it
-  double yaw_rad = 0.0;           // the body turned about the vertical (0: facing the camera)
-  double shape_sd = 0.6;          // the first shape_components coefficients ~ N(0, sd^2 var)
+  double distance_m = 4.5;        // camera to the body's centre (horizontally), looking at it
+  // The camera's height above the floor (the body's soles); 0: level with the body's
+  // centre. The camera looks at the centre either way (tilted when not level).
+  double camera_height_m = 0.0;
+  double yaw_rad = 0.0;   // the body turned about the vertical (0: facing the camera)
+  double shape_sd = 0.6;  // the first shape_components coefficients ~ N(0, sd^2 var)
   int shape_components = 8;
   double marker_noise_px = 2.0;  // s.d. of the Gaussian noise on each marker coordinate
   uint64_t seed = 1;
@@ -29,6 +32,7 @@ struct FitScene {
   PoseCoefficients y;
   Vertices mesh;         // world frame
   PinholeCamera camera;  // the truth the fitter must not see
+  FloorInCamera floor;   // the truth of the floor (the soles' plane), tilt and roll included
   FitImage image;        // image, mask and markers: what the fitter gets
 };
 

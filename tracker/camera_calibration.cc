@@ -124,6 +124,10 @@ double totalCost(const Model& model, const Data& data, double huber_px) {
     if (!model.residual(i, r, nullptr)) return kInf;
     cost += w * robustCost(r.squaredNorm(), huber_px);
   }
+  for (int k = 0; k < model.priorCount(); ++k) {
+    model.prior(k, r, nullptr);
+    cost += r.squaredNorm();
+  }
   return cost;
 }
 
@@ -146,6 +150,12 @@ void normalEquations(const Model& model, const Data& data, double huber_px,
     // Fixed-size lazy products: Eigen's rank update would go through its GEMM kernel.
     H.noalias() += (wi * Jf.transpose()).lazyProduct(Jf);
     g.noalias() += wi * Jf.transpose() * r;
+  }
+  for (int k = 0; k < model.priorCount(); ++k) {  // Gaussian priors: plain least squares
+    model.prior(k, r, &J);
+    Jf = J.template leftCols<N>();
+    H.noalias() += Jf.transpose().lazyProduct(Jf);
+    g.noalias() += Jf.transpose() * r;
   }
 }
 
@@ -269,6 +279,8 @@ struct OrthographicModel {
   bool fixed_rotation = false;
 
   int numParams() const { return fixed_rotation ? 3 : 6; }
+  int priorCount() const { return 0; }
+  void prior(int, Eigen::Vector2d&, PointJacobian*) const {}
 
   bool residual(int i, Eigen::Vector2d& r, PointJacobian* J) const {
     const Eigen::Vector3d p = R * data->points[i];
@@ -409,6 +421,18 @@ struct PerspectiveModel {
   double fx = 1, fy = 1, skew_px = 0, cx = 0, cy = 0;
   // Which intrinsics are free (known_K: none).
   bool free_focal = true, square = true, free_skew = false, free_principal = false;
+  // The focal length's log-normal prior as one residual, prior_scale * log(fx / prior_fx)
+  // (square pixels only; prior_scale 0: none).
+  double prior_fx = 1, prior_scale = 0;
+
+  int priorCount() const { return free_focal && square && prior_scale > 0 ? 1 : 0; }
+  void prior(int, Eigen::Vector2d& r, PointJacobian* J) const {
+    r << prior_scale * std::log(fx / prior_fx), 0;
+    if (J != nullptr) {
+      J->setZero();
+      J->col(6) << prior_scale, 0;  // the log-focal parameter
+    }
+  }
 
   int numParams() const {
     int n = 6;
@@ -505,6 +529,16 @@ CameraFit refine(const ImageCamera& initial, const Data& data,
   }
   model.fx = K(0, 0);
   model.fy = K(1, 1);
+  if (options.focal_prior_35mm > 0) {
+    // As strong as the data's total weight at focal_prior_noise_px per point, times
+    // ((log f - log f0) / sd)^2: a nudge where the data determine the focal length, a
+    // bound where they do not (the body's depth small against its distance).
+    double total = 0;
+    for (int i = 0; i < data.size(); ++i) total += data.weight(i);
+    model.prior_fx = options.focal_prior_35mm / 36.0 * initial.width;
+    model.prior_scale =
+        std::sqrt(total) * options.focal_prior_noise_px / options.focal_prior_log_sd;
+  }
   model.skew_px = K(0, 1);
   model.cx = K(0, 2);
   model.cy = K(1, 2);
@@ -673,6 +707,11 @@ void PerspectiveFitOptions::Check() const {
   if (!(degenerate_singular_ratio > 0 && degenerate_singular_ratio < 1))
     throw Error("PerspectiveFitOptions::degenerate_singular_ratio must be in (0, 1) (" +
                 str(degenerate_singular_ratio) + ")");
+  if (!(focal_prior_35mm >= 0) || !std::isfinite(focal_prior_35mm))
+    throw Error("PerspectiveFitOptions::focal_prior_35mm must be >= 0 (" + str(focal_prior_35mm) +
+                ")");
+  if (!(focal_prior_log_sd > 0) || !(focal_prior_noise_px > 0))
+    throw Error("PerspectiveFitOptions::focal_prior_log_sd and focal_prior_noise_px must be > 0");
 }
 
 Eigen::Matrix<double, 3, 4> solveDlt(const std::vector<Eigen::Vector3d>& points_in_world,

@@ -102,6 +102,14 @@ struct PerspectiveFitOptions {
   std::optional<Eigen::Matrix3d> known_K;
   double huber_px = 3.0;    // robust loss threshold in pixels (ICP outliers); 0 = off
   int max_iterations = 50;  // Levenberg-Marquardt iterations
+  // A log-normal prior on the focal length (square pixels, focal free): centred on this
+  // lens (35 mm equivalent; 0: no prior) with this s.d. of log f, weighted as if every
+  // correspondence had focal_prior_noise_px of noise. Where the body's depth is small
+  // against its distance the data barely fix the focal length and it would run off
+  // (towards the orthographic limit); the prior holds it to a plausible lens.
+  double focal_prior_35mm = 0;
+  double focal_prior_log_sd = 0.5;
+  double focal_prior_noise_px = 2.0;
   // The DLT is rejected as degenerate when the second smallest singular value of its
   // (normalised) design matrix is below this fraction of the largest: the solution is
   // then not unique (coplanar or collinear points, too few distinct points).

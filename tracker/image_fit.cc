@@ -1,8 +1,10 @@
 #include "tracker/image_fit.h"
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <opencv2/imgproc.hpp>
 
@@ -100,8 +102,13 @@ void ImageFitOptions::Check() const {
           "silhouette_weight must be >= 0");
   require(shape_prior_weight >= 0 && std::isfinite(shape_prior_weight),
           "shape_prior_weight must be >= 0");
-  require(scale == ScaleReference::kNone || scale == ScaleReference::kPersonHeight,
-          "scale: only \"none\" and \"person_height\" are applied so far");
+  require(silhouette_inside_weight >= 0 && silhouette_inside_weight <= 1,
+          "silhouette_inside_weight must be within [0, 1]");
+  require(floor_contact_vertices >= 1, "floor_contact_vertices must be >= 1");
+  require((scale != ScaleReference::kFloor && scale != ScaleReference::kCameraHeight) ||
+              orthographic_iterations < max_iterations,
+          "scale: \"floor\" and \"camera_height\" need perspective iterations "
+          "(orthographic_iterations < max_iterations)");
   require(
       scale != ScaleReference::kPersonHeight || (person_height_m > 0.5 && person_height_m < 2.8),
       "person_height_m must be a stature in metres, within (0.5, 2.8)");
@@ -146,6 +153,10 @@ struct ImageFitter::Impl {
   void startOrthographic(ImageState& s, const ImageFitOptions& o);
   void addConstraints(ImageState& s, const ImageFitOptions& o);
   void updateCamera(ImageState& s, bool to_perspective, const ImageFitOptions& o);
+  // kFloor, kCameraHeight: scales the deformed body about the camera centre so that its
+  // lowest points stand on the floor.
+  void standOnFloor(ImageState& s, const ImageFitOptions& o);
+  std::vector<double> heights;  // scratch: the vertices' distances below the camera
   // The current body under the current camera: its footprint, ICP pairs, where it puts
   // the markers, and the IoU. Run once after each change of the body or the camera.
   void match(ImageState& s, const ImageFitOptions& o);
@@ -249,13 +260,17 @@ void ImageFitter::Impl::addConstraints(ImageState& s, const ImageFitOptions& o) 
     marker_total += w;
   }
   if (!o.use_silhouette || s.pairs.empty()) return;
+  // A pair's weight, less where the body lies inside the silhouette (clothes may fill it).
+  auto weight = [&](const SilhouetteCorrespondence& pair) {
+    return pair.signed_distance_px < 0 ? o.silhouette_inside_weight * pair.weight : pair.weight;
+  };
   double pair_total = 0;
   for (const SilhouetteCorrespondence& pair : s.pairs) pair_total += pair.weight;
   const double scale = pair_total > 0 ? o.silhouette_weight * marker_total / pair_total : 0.0;
   for (const SilhouetteCorrespondence& pair : s.pairs) {
     const SilhouettePlane plane =
         silhouettePlane(s.out.camera, pair, s.out.mesh.row(pair.vertex).transpose());
-    constraints.addPlane(pair.vertex, plane.point, plane.normal, scale * pair.weight);
+    constraints.addPlane(pair.vertex, plane.point, plane.normal, scale * weight(pair));
   }
 }
 
@@ -298,6 +313,38 @@ void ImageFitter::Impl::updateCamera(ImageState& s, bool to_perspective, const I
   if (!done) fit = refinePerspectiveCamera(start, points_3d, pixels, weights, options);
   s.out.camera = fit.camera;
   s.out.camera_rms_px = fit.rms_px;
+}
+
+void ImageFitter::Impl::standOnFloor(ImageState& s, const ImageFitOptions& o) {
+  const FloorInCamera& given = *s.input->floor;
+  const Eigen::Isometry3d& cam_from_world = s.out.camera.cam_from_world;
+  Eigen::Vector3d down;
+  FloorInCamera used = given;
+  if (o.scale == ScaleReference::kFloor) {
+    down = given.downInCamera();
+  } else {
+    // The body's up axis is vertical for a standing person: gravity is its opposite.
+    down = -(cam_from_world.linear() * s.out.world_from_body.linear().col(1)).normalized();
+    used.tilt_rad = std::asin(std::clamp(down.z(), -1.0, 1.0));
+    used.roll_rad = std::atan2(down.x(), down.y());
+  }
+  const int n = static_cast<int>(s.deformed.rows());
+  heights.resize(n);
+  for (int v = 0; v < n; ++v) {
+    heights[v] = down.dot(cam_from_world * s.deformed.row(v).transpose());
+  }
+  const int k = std::min(o.floor_contact_vertices, n);
+  std::nth_element(heights.begin(), heights.begin() + (k - 1), heights.end(), std::greater<>());
+  double lowest = 0;
+  for (int i = 0; i < k; ++i) lowest += heights[i];
+  lowest /= k;
+  // A body whose lowest points are not below the camera cannot stand on this floor; a
+  // step is bounded so that a poor early body cannot throw the scale far off.
+  const double step = lowest > 1e-3 ? std::clamp(given.camera_height_m / lowest, 0.8, 1.25) : 1.0;
+  const Eigen::RowVector3d centre = cam_from_world.inverse().translation().transpose();
+  s.deformed = ((s.deformed.rowwise() - centre) * step).rowwise() + centre;
+  s.out.floor = used;
+  s.out.floor_scale = step;
 }
 
 void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
@@ -352,6 +399,18 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
   if (options.scale == ScaleReference::kPersonHeight && !model.hasMeasurementRegressor()) {
     throw Error("ImageFitter::fit: the person's height needs a model with a measurement regressor");
   }
+  const bool on_floor =
+      options.scale == ScaleReference::kFloor || options.scale == ScaleReference::kCameraHeight;
+  for (size_t i = 0; i < images.size() && on_floor; ++i) {
+    const std::optional<FloorInCamera>& floor = images[i].floor;
+    if (!floor || (options.scale == ScaleReference::kFloor && !floor->tilt_rad)) {
+      throw Error("image " + std::to_string(i) + ": the " + scaleReferenceName(options.scale) +
+                  " scale reference needs its floor (" +
+                  (options.scale == ScaleReference::kFloor ? "camera height, tilt and roll"
+                                                           : "camera height") +
+                  ")");
+    }
+  }
   m.laplace.setOptions(options.laplace);
   ImageFitResult result;
   result.x = model.meanShape();
@@ -377,6 +436,7 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
       if (!m.laplace.solve(s.out.mesh, m.constraints, s.deformed)) {
         throw Error(s.name + ": the Laplace deformation's factorisation failed");
       }
+      if (on_floor && s.out.camera.isPerspective()) m.standOnFloor(s, options);
       model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
     }
     // Step 3's shape: one x for every image.
@@ -385,6 +445,14 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
       model.addShapeEvidence(s.deformed, s.out.y, result.x, m.workspace, m.evidence);
     }
     if (options.scale == ScaleReference::kPersonHeight) m.holdHeight(options.person_height_m);
+    if (on_floor && states[0].out.camera.isPerspective()) {
+      // The shape's stature follows the scale the floor asks for (the bodies were scaled
+      // about their cameras: their images are as they were), geometric mean over images.
+      double log_step = 0;
+      for (const ImageState& s : states) log_step += std::log(s.out.floor_scale);
+      m.holdHeight(std::exp(log_step / states.size()) *
+                   model.predictMeasurements(result.x).height_m);
+    }
     result.x = model.solveShape(m.evidence, options.shape_prior_weight);
     for (ImageState& s : states) {
       model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);

@@ -57,8 +57,21 @@ struct ImageFitOptions {
   // sum over all planes of an image is scaled to silhouette_weight times the markers').
   double marker_weight = 1.0;
   double silhouette_weight = 1.0;
+  // Clothes only ever make a silhouette larger than the body: a silhouette pair where the
+  // body lies inside the image silhouette weighs this much of one where it pokes out
+  // (1: the paper's symmetric fit).
+  double silhouette_inside_weight = 1.0;
+  // The body's lowest points (kFloor, kCameraHeight): the mean of this many vertices
+  // lowest along gravity is what stands on the floor.
+  int floor_contact_vertices = 12;
   // The scale reference (tracker/fit_input.h). kPersonHeight: the shape's regressed
-  // stature is held at person_height_m. kFloor, kCameraHeight: not applied yet (an error).
+  // stature is held at person_height_m. kFloor: each image's floor (FitImage::floor, with
+  // tilt and roll) is where the body's lowest points stand: in each perspective iteration
+  // the deformed body is scaled about the camera centre (which leaves its image as it
+  // is) until they lie on it, so the shape grows or shrinks to the size the floor fixes.
+  // kCameraHeight: the same with the floor's orientation estimated from the body (its up
+  // axis taken as vertical: a standing person), only the camera's height given.
+  // kFloor and kCameraHeight need perspective iterations.
   ScaleReference scale = ScaleReference::kNone;
   double person_height_m = 0;  // metres, for kPersonHeight
   // The shape prior (BilinearModel::solveShape): 0 none.
@@ -67,7 +80,12 @@ struct ImageFitOptions {
   CorrespondenceOptions correspondences;
   ModelSilhouetteOptions model_silhouette;
   SilhouetteOptions silhouette;
-  PerspectiveFitOptions perspective;
+  // The cameras' refinement; its focal prior defaults to start_focal_35mm here.
+  PerspectiveFitOptions perspective = [] {
+    PerspectiveFitOptions o;
+    o.focal_prior_35mm = 50.0;
+    return o;
+  }();
   // Throws embody::Error naming the first bad field.
   void Check() const;
 };
@@ -97,6 +115,10 @@ struct FittedImage {
   std::vector<Marker> ignored_markers;  // names the model cannot place
   double iou = 0;                       // model vs image mask (valid region only), 0 without a mask
   double camera_rms_px = 0;             // the last camera fit's reprojection error
+  // kFloor, kCameraHeight: the floor used (kCameraHeight: its tilt and roll as estimated
+  // from the body) and the last scale step (1 when the body stands on it).
+  std::optional<FloorInCamera> floor;
+  double floor_scale = 1.0;
 };
 
 struct ImageFitResult {

@@ -111,7 +111,52 @@ TEST(ImageFitTest, KnownHeightFixesTheSize) {
   EXPECT_ERROR_HAS(fitter.fit({scene.image}, options),
                    "person_height_m must be a stature in metres");
   options.scale = ScaleReference::kFloor;
-  EXPECT_ERROR_HAS(fitter.fit({scene.image}, options), "only \"none\" and \"person_height\"");
+  EXPECT_ERROR_HAS(fitter.fit({scene.image}, options), "needs its floor");
+}
+
+// The floor fixes the size: with the camera's height above it and its tilt and roll
+// given, the body that stands on it has the true stature; with the height alone (the
+// tilt estimated from the body) the stature is reported beside it.
+TEST(ImageFitTest, TheFloorFixesTheSize) {
+  REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *defaultModel();
+  FitSceneOptions scene_options;
+  scene_options.distance_m = 3.6;
+  scene_options.camera_height_m = 1.3;
+  scene_options.yaw_rad = 0.35;
+  scene_options.seed = 5;
+  FitScene scene = renderFitScene(model, scene_options);
+  const double true_height = model.predictMeasurements(scene.x).height_m;
+  ASSERT_GT(*scene.floor.tilt_rad, 0.02);  // the camera looks down at the body
+  ImageFitter fitter(model);
+  ImageFitOptions options;
+  options.scale = ScaleReference::kFloor;
+  scene.image.floor = scene.floor;
+  const ImageFitResult on_floor = fitter.fit({scene.image}, options);
+  ASSERT_TRUE(on_floor.measurements);
+  EXPECT_EQ(on_floor.scale, ScaleReference::kFloor);
+  ASSERT_TRUE(on_floor.images[0].floor);
+  EXPECT_NEAR(on_floor.images[0].floor_scale, 1.0, 0.01);  // it stands on the floor at the end
+  std::cout << "floor: height " << on_floor.measurements->height_m << " m (truth " << true_height
+            << ")\n";
+  // The focal length is weakly determined at this distance and the stature follows it
+  // (the horizon's image moves with it): a few centimetres, where the prior's is 6.
+  EXPECT_NEAR(on_floor.measurements->height_m, true_height, 0.035);
+
+  FloorInCamera height_only = scene.floor;
+  height_only.tilt_rad.reset();
+  height_only.roll_rad.reset();
+  scene.image.floor = height_only;
+  options.scale = ScaleReference::kCameraHeight;
+  const ImageFitResult on_height = fitter.fit({scene.image}, options);
+  ASSERT_TRUE(on_height.measurements);
+  ASSERT_TRUE(on_height.images[0].floor && on_height.images[0].floor->tilt_rad);
+  const double tilt_error_deg =
+      (*on_height.images[0].floor->tilt_rad - *scene.floor.tilt_rad) * 180.0 / M_PI;
+  std::cout << "camera height: height " << on_height.measurements->height_m << " m, tilt error "
+            << tilt_error_deg << " deg\n";
+  EXPECT_LT(std::abs(tilt_error_deg), 5.0);
+  EXPECT_NEAR(on_height.measurements->height_m, true_height, 0.08);
 }
 
 // A real photo (../shared/data/real/ryota.png, its mask, the anchors placed by hand in
