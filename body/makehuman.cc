@@ -341,6 +341,7 @@ MakehumanData MakehumanData::load(const fs::path& root) {
   loadRig(root / "src/json/rigs/default.json", data.skeleton);
   data.poses = loadPoses(root / "src/json/poses/poses.json", data.skeleton);
   data.clothes_names = listNamedJson(root / "public/data/proxies/clothes");
+  data.hair_names = listNamedJson(root / "public/data/proxies/hair");
   data.skin_names = listNamedJson(root / "public/data/skins");
   return data;
 }
@@ -359,8 +360,21 @@ ClothesProxy MakehumanData::loadClothes(const std::string& name) const {
   if (std::find(clothes_names.begin(), clothes_names.end(), name) == clothes_names.end()) {
     throw Error("unknown clothes '" + name + "' (see `embody info --clothes`)");
   }
+  return loadProxy(root_ / "public/data/proxies/clothes", name);
+}
+
+ClothesProxy MakehumanData::loadHair(const std::string& name) const {
+  if (std::find(hair_names.begin(), hair_names.end(), name) == hair_names.end()) {
+    std::string known;
+    for (const std::string& n : hair_names) known += (known.empty() ? "" : ", ") + n;
+    throw Error("unknown hair '" + name + "'; known: " + known);
+  }
+  return loadProxy(root_ / "public/data/proxies/hair", name);
+}
+
+ClothesProxy MakehumanData::loadProxy(const fs::path& dir, const std::string& name) const {
   fs::path file;
-  for (const auto& entry : fs::directory_iterator(root_ / "public/data/proxies/clothes")) {
+  for (const auto& entry : fs::directory_iterator(dir)) {
     if (fs::exists(entry.path() / (name + ".json"))) file = entry.path() / (name + ".json");
   }
   const json proxy = readJson(file);

@@ -107,14 +107,21 @@ class MakehumanData {
   Skeleton skeleton;
   std::map<std::string, BodyPose> poses;  // the package's 37 poses
   std::vector<std::string> clothes_names;
+  std::vector<std::string> hair_names;  // hair proxies (also Full_beard, Moustache)
   std::vector<std::string> skin_names;
 
   const BodyPose& pose(const std::string& name) const;      // throws on an unknown name
   ClothesProxy loadClothes(const std::string& name) const;  // throws on an unknown name
+  // A hair proxy: the clothes' format (public/data/proxies/hair), fitted and posed like a
+  // garment (body/clothes.h). Throws on an unknown name.
+  ClothesProxy loadHair(const std::string& name) const;
   // Diffuse texture of a skin ("young_caucasian_male", ...); throws on unknown names.
   std::filesystem::path skinTexture(const std::string& name) const;
 
  private:
+  // The proxy `name` of a folder of proxies (<dir>/<folder>/<name>.json).
+  ClothesProxy loadProxy(const std::filesystem::path& dir, const std::string& name) const;
+
   std::filesystem::path root_;
 };
 
