@@ -25,7 +25,7 @@ if(EMBODY_SANITIZE)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio video)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio video photo)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(meshoptimizer REQUIRED)
 find_package(CLI11 REQUIRED)

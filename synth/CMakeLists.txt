@@ -6,4 +6,4 @@ embody_add_library(embody_synth
   SOURCES ${sources}
   PUBLIC_DEPS embody_body embody_model embody_capture embody_tracker opencv_core
     nlohmann_json::nlohmann_json
-  PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_videoio)
+  PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_videoio opencv_photo)
