@@ -4,6 +4,7 @@
 // the table of README.md.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -17,7 +18,9 @@
 #include "core/error.h"
 #include "model/bilinear_model.h"
 #include "model/database.h"
+#include "model/topology.h"
 #include "synth/default_models.h"
+#include "synth/fit_evaluation.h"
 #include "synth/model_evaluation.h"
 
 namespace embody::apps {
@@ -292,6 +295,118 @@ int runEvalModel(const EvalArgs& args) {
   return 0;
 }
 
+// `embody eval fit`.
+struct FitEvalArgs {
+  std::string model = defaultModelPath().string();
+  std::string database = defaultDatabasePath().string();
+  std::string shared = sharedDataDir().string();
+  std::vector<std::string> cases, scales;
+  FitEvaluationOptions options;
+  bool no_comparisons = false, json = false, quiet = false;
+};
+
+nlohmann::json numberOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nullptr; }
+
+nlohmann::json fitErrorsJson(const FitErrors& e, const std::string& case_name) {
+  nlohmann::json j = {{"height_cm_mae", numberOrNull(e.height_cm)},
+                      {"weight_kg_mae", numberOrNull(e.weight_kg)},
+                      {"girth_cm_mae", numberOrNull(e.girth_cm)},
+                      {"girth_to_height_pct", numberOrNull(e.girth_ratio_pct)},
+                      {"vertex_mm_mean", numberOrNull(e.vertex_mm)},
+                      {"vertex_mm_mean_scaled", numberOrNull(e.vertex_mm_scaled)},
+                      {"posed_vertex_mm_mean", numberOrNull(e.posed_mm)},
+                      {"iou_mean", numberOrNull(e.iou)},
+                      {"focal_error_pct", numberOrNull(e.focal_pct)},
+                      {"seconds_per_fit", numberOrNull(e.seconds)},
+                      {"subjects", e.fits},
+                      {"failures", e.failures}};
+  if (case_name == "unknown_focal") {
+    j["focal_error_pct_near"] = numberOrNull(e.focal_pct_near);
+    j["near_fits"] = e.near_fits;
+  }
+  if (case_name == "multi4") j["height_cm_spread"] = numberOrNull(e.height_cm_spread);
+  return j;
+}
+
+void printFitRow(const std::string& label, const FitErrors& e) {
+  std::printf(
+      "| %s | %.2f | %.2f | %.2f | %.1f | %.1f | %.1f | %.1f | %.3f | %.1f | %.2f | %d%s |\n",
+      label.c_str(), e.height_cm, e.weight_kg, e.girth_cm, e.girth_ratio_pct, e.vertex_mm,
+      e.vertex_mm_scaled, e.posed_mm, e.iou, e.focal_pct, e.seconds, e.fits,
+      e.failures ? (" (" + std::to_string(e.failures) + " failed)").c_str() : "");
+}
+
+int runEvalFit(const FitEvalArgs& args) {
+  if (!std::filesystem::exists(args.model)) {
+    throw Error("eval fit: no model at " + args.model + " (scripts/setup.sh builds the default)");
+  }
+  const BilinearModel model = BilinearModel::load(args.model);
+  const DatabaseHeader header = readDatabaseHeader(args.database);
+  const MakehumanData data = MakehumanData::load(makehumanDir());
+  TrackingTopology topology;
+  topology.triangles = header.triangles;
+  topology.full_vertex = header.full_vertex;
+  topology.full_vertex_count = data.mesh.body_vertex_count;
+  if (topology.vertexCount() != model.vertexCount()) {
+    throw Error("eval fit: " + args.database + " is not the database of " + args.model);
+  }
+  FitEvaluationOptions options = args.options;
+  options.cases = args.cases;
+  for (const std::string& name : args.scales) {
+    const std::optional<ScaleReference> r = scaleReferenceFromName(name);
+    if (!r) throw Error("eval fit: unknown scale reference \"" + name + "\"");
+    options.scales.push_back(*r);
+  }
+  options.comparisons = !args.no_comparisons;
+  options.shared_data_dir = existingOrEmpty(args.shared);
+  ProgressBar bar(!args.quiet);
+  const FitEvaluation e = evaluateFit(data, topology, model, options, [&](int done, int total) {
+    bar.update("eval fit", done, total);
+  });
+  std::printf(
+      "%d held-out dressed subjects (population seed %llu), markers: truth + 3 px noise, 15 %% "
+      "dropped; intrinsics unknown\n",
+      e.subjects, static_cast<unsigned long long>(options.seed));
+  const char* header_row =
+      "| case / scale | height cm | weight kg | girths cm | girth/height %% | rest mm | rest mm "
+      "(scaled) | posed mm | IoU | focal %% | s / fit | fits |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  std::printf(header_row);
+  nlohmann::json j;
+  for (const auto& [name, by_scale] : e.cases) {
+    for (const auto& [scale, errors] : by_scale) {
+      printFitRow(name + " / " + scale, errors);
+      j[name][scale] = fitErrorsJson(errors, name);
+    }
+  }
+  if (!e.comparisons.empty()) {
+    std::printf("\ncomparisons\n");
+    std::printf(header_row);
+  }
+  for (const auto& [variant, by_case] : e.comparisons) {
+    for (const auto& [name, by_scale] : by_case) {
+      for (const auto& [scale, errors] : by_scale) {
+        printFitRow(name + " / " + scale + ", " + variant, errors);
+        j["comparisons"][variant][name][scale] = fitErrorsJson(errors, name);
+        if (variant == "independent" && j.contains(name) && j[name].contains(scale)) {
+          j[name][scale]["height_cm_spread_independent"] = numberOrNull(errors.height_cm_spread);
+          j[name][scale]["height_cm_spread_within_independent"] =
+              numberOrNull(errors.height_cm_spread_within);
+        }
+      }
+    }
+  }
+  if (e.cases.count("unknown_focal")) {
+    for (const auto& [scale, errors] : e.cases.at("unknown_focal")) {
+      std::printf("unknown_focal / %s: focal error %.1f %% over %d strong-perspective views\n",
+                  scale.c_str(), errors.focal_pct_near, errors.near_fits);
+    }
+  }
+  for (const std::string& f : e.failures) std::printf("failed: %s\n", f.c_str());
+  if (args.json) std::printf("%s\n", j.dump().c_str());
+  return 0;
+}
+
 }  // namespace
 
 Command addEvalCommand(CLI::App& app) {
@@ -302,9 +417,37 @@ Command addEvalCommand(CLI::App& app) {
       "model", "Reconstruction and pose transfer of a bilinear model on held-out subjects");
   auto args = std::make_shared<EvalArgs>();
   addEvalOptions(sub, *args);
+  auto* fit = eval->add_subcommand(
+      "fit", "The image fit on rendered, dressed subjects never trained on, against the truth");
+  auto fit_args = std::make_shared<FitEvalArgs>();
+  fit->add_option("--model", fit_args->model, "Model file (.embodymd)")->capture_default_str();
+  fit->add_option("--database", fit_args->database, "The database the model was trained from")
+      ->capture_default_str();
+  fit->add_option("--shared-data", fit_args->shared, "Shared data (ANSUR, the real hall backdrop)")
+      ->capture_default_str();
+  fit->add_option("--subjects", fit_args->options.subjects)->capture_default_str();
+  fit->add_option("--seed", fit_args->options.seed, "The population's seed")->capture_default_str();
+  fit->add_option("--threads", fit_args->options.threads, "Subjects fitted in parallel")
+      ->capture_default_str();
+  fit->add_option("--cases", fit_args->cases,
+                  "frontal, unknown_focal, multi4, occluded, loose_clothes, auto_segmentation "
+                  "(default: all)")
+      ->delimiter(',');
+  fit->add_option("--scales", fit_args->scales,
+                  "floor, camera_height, person_height, none (default: all)")
+      ->delimiter(',');
+  fit->add_option("--dump", fit_args->options.dump_dir,
+                  "Write each case as a fit file (and its truth) into this folder");
+  fit->add_flag("--no-comparisons", fit_args->no_comparisons,
+                "Leave out the orthographic-only, markers-only, symmetric and independent fits");
+  fit->add_flag("--json", fit_args->json, "Print the figures as one JSON object on the last line");
+  fit->add_flag("--quiet", fit_args->quiet, "No progress bar");
+  // `eval` requires one of its two subcommands; the one given runs.
   Command command;
-  command.app = sub;
-  command.run = [args] { return runEvalModel(*args); };
+  command.app = eval;
+  command.run = [args, fit_args, fit] {
+    return fit->parsed() ? runEvalFit(*fit_args) : runEvalModel(*args);
+  };
   return command;
 }
 

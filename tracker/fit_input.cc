@@ -291,3 +291,52 @@ FitInput readFitInput(const std::filesystem::path& file) {
 }
 
 }  // namespace embody
+
+namespace embody {
+
+void writeFitInput(const FitInput& input, const std::filesystem::path& file) {
+  const std::filesystem::path dir = file.parent_path().empty() ? "." : file.parent_path();
+  std::filesystem::create_directories(dir);
+  auto writePng = [&](const cv::Mat& image, const std::string& name) {
+    if (!cv::imwrite((dir / name).string(), image)) {
+      throw Error(file.string() + ": cannot write " + (dir / name).string());
+    }
+    return name;
+  };
+  json document;
+  for (size_t i = 0; i < input.images.size(); ++i) {
+    const FitImage& image = input.images[i];
+    checkFitImage(image, file.string() + ": image " + std::to_string(i));
+    const std::string stem = "image" + std::to_string(i);
+    json j;
+    j["image"] = writePng(image.image, stem + ".png");
+    if (!image.mask.empty()) j["mask"] = writePng(image.mask, stem + "_mask.png");
+    if (!image.valid_region.empty()) {
+      j["valid_region"] = writePng(image.valid_region, stem + "_valid.png");
+    }
+    j["markers"] = json::object();
+    for (const ImageMarker& m : image.markers) {
+      j["markers"][std::string(markerName(m.marker))] = {m.pixel.x(), m.pixel.y(), m.confidence};
+    }
+    if (image.K) {
+      const Eigen::Matrix3d& K = *image.K;
+      j["intrinsics"] = {
+          {"fx", K(0, 0)}, {"fy", K(1, 1)}, {"cx", K(0, 2)}, {"cy", K(1, 2)}, {"skew", K(0, 1)}};
+    }
+    if (image.floor) {
+      j["floor"]["camera_height_m"] = image.floor->camera_height_m;
+      if (image.floor->tilt_rad) {
+        j["floor"]["tilt_deg"] = *image.floor->tilt_rad * 180.0 / M_PI;
+        j["floor"]["roll_deg"] = *image.floor->roll_rad * 180.0 / M_PI;
+      }
+    }
+    document["images"].push_back(j);
+  }
+  if (input.person_height_m) document["person_height_m"] = *input.person_height_m;
+  if (input.scale) document["scale"] = scaleReferenceName(*input.scale);
+  std::ofstream out(file);
+  out << document.dump(2) << '\n';
+  if (!out) throw Error(file.string() + ": cannot write the fit file");
+}
+
+}  // namespace embody

@@ -66,6 +66,11 @@ struct FitInput {
 // (0, 1], bad intrinsics or floor values, an unknown scale reference.
 FitInput readFitInput(const std::filesystem::path& file);
 
+// Writes `input` as a fit file that readFitInput reads back: the images, masks and valid
+// regions as PNG files beside it (image<i>.png, image<i>_mask.png, image<i>_valid.png).
+// Throws embody::Error naming the file it cannot write or the image that fails the checks.
+void writeFitInput(const FitInput& input, const std::filesystem::path& file);
+
 // The same checks on an input built in memory (`what` names it in messages).
 void checkFitImage(const FitImage& image, const std::string& what);
 

@@ -1,0 +1,445 @@
+#include "synth/fit_evaluation.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <fstream>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "core/error.h"
+#include "core/random.h"
+#include "synth/fit_eval_scene.h"
+#include "synth/population.h"
+#include "tracker/model_silhouette.h"
+
+namespace embody {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+const std::vector<cv::Mat> kNoBackdrops;
+
+// Hair a photo would show (not the beards and moustache among MakeHuman's hair proxies).
+const std::vector<std::string> kHair{"bob01",   "bob02", "short01",    "short02", "short03",
+                                     "short04", "curly", "ponytail01", "long01",  "afro01"};
+
+// What a subject wears in a case: everyday clothes and shoes, or a dress or a coat.
+std::vector<std::string> outfit(bool male, bool loose, Random& random) {
+  const std::string shoes = "shoes0" + std::to_string(1 + random.index(6));
+  if (loose) {
+    if (male) return {"male_casualsuit0" + std::to_string(1 + random.index(6)), "Coat", shoes};
+    const std::vector<std::string> dresses{"F_Dress_01", "F_Dress_02",    "F_Dress_03",
+                                           "F_Dress_04", "Cocktaildress", "TubeDress"};
+    return {dresses[random.index(static_cast<int>(dresses.size()))], shoes};
+  }
+  if (male) return {"male_casualsuit0" + std::to_string(1 + random.index(6)), shoes};
+  const std::vector<std::string> suits{"female_casualsuit01", "female_casualsuit02",
+                                       "female_sportsuit01"};
+  return {suits[random.index(3)], shoes};
+}
+
+const std::vector<std::string> kStandingPoses{
+    "rest", "standing01", "standing02", "standing03", "standing04", "standing05", "standing06"};
+
+// A camera at `distance_m` that frames a standing person with the lens.
+EvalSceneOptions viewOf(double focal_35mm, double distance_m, double azimuth_deg, Random& random) {
+  EvalSceneOptions o;
+  o.focal_35mm = focal_35mm;
+  o.distance_m = distance_m;
+  o.azimuth_deg = azimuth_deg;
+  o.camera_height_m = random.uniform(1.0, 1.6);
+  o.look_at_height_m = 0.9;
+  o.roll_deg = random.uniform(-3, 3);
+  return o;
+}
+
+// The distance at which the lens's vertical view spans `view_m` at the subject.
+double framingDistance(double focal_35mm, int width, int height, double view_m) {
+  const double focal_px = focal_35mm / 36.0 * width;
+  return focal_px * view_m / height;
+}
+
+// A case's scenes; `real_backdrop[i]`: scene i before the real hall (its backdrop index
+// 0), else the procedural room (its backdrop the room's seed).
+std::vector<EvalSceneOptions> caseScenes(const std::string& name, bool male, Random& random,
+                                         bool have_real, std::vector<bool>& real_backdrop) {
+  std::vector<EvalSceneOptions> scenes;
+  auto standing = [&] {
+    return kStandingPoses[random.index(static_cast<int>(kStandingPoses.size()))];
+  };
+  auto frontal = [&] {
+    const double focal = random.uniform(40, 60);
+    EvalSceneOptions o = viewOf(focal, framingDistance(focal, 640, 480, random.uniform(2.3, 2.8)),
+                                random.uniform(-20, 20), random);
+    o.pose = standing();
+    return o;
+  };
+  if (name == "frontal" || name == "occluded" || name == "loose_clothes" ||
+      name == "auto_segmentation") {
+    scenes.push_back(frontal());
+    scenes.back().occlude_lower_body = name == "occluded";
+  } else if (name == "unknown_focal") {
+    const double focal = std::exp(random.uniform(std::log(24.0), std::log(85.0)));
+    scenes.push_back(viewOf(focal, framingDistance(focal, 640, 480, random.uniform(2.3, 3.0)),
+                            random.uniform(-20, 20), random));
+    scenes.back().pose = standing();
+  } else if (name == "multi4") {
+    const double base = random.uniform(-15, 15);
+    for (double azimuth : {0.0, 45.0, 90.0, 180.0}) {
+      const double focal = random.uniform(35, 60);
+      scenes.push_back(viewOf(focal, framingDistance(focal, 640, 480, random.uniform(2.3, 2.8)),
+                              base + azimuth + random.uniform(-10, 10), random));
+      scenes.back().pose = standing();
+    }
+  } else {
+    throw Error("eval fit: unknown case \"" + name + "\"");
+  }
+  const std::vector<std::string> clothes = outfit(male, name == "loose_clothes", random);
+  const std::string hair = kHair[random.index(static_cast<int>(kHair.size()))];
+  real_backdrop.clear();
+  for (EvalSceneOptions& o : scenes) {
+    o.clothes = clothes;
+    o.hair = hair;
+    // Half the scenes before the real hall when there is one, the others the procedural room.
+    real_backdrop.push_back(have_real && random.uniform() < 0.5);
+    o.backdrop = real_backdrop.back() ? 0 : random.index(1 << 20);
+    o.seed = random.next();
+  }
+  return scenes;
+}
+
+// One fit's figures against the truth.
+struct Record {
+  std::string case_name, scale, variant;  // variant "" for the fit itself
+  bool failed = false;
+  double height_cm = kNaN, weight_kg = kNaN, girth_cm = kNaN, girth_ratio_pct = kNaN;
+  double vertex_mm = kNaN, vertex_mm_scaled = kNaN, posed_mm = kNaN, iou = kNaN;
+  double focal_pct = kNaN, seconds = kNaN;
+  bool near = false;
+  int group = -1;  // independent multi4 fits of one subject share it
+};
+
+Vertices centred(const Vertices& v) { return v.rowwise() - v.colwise().mean(); }
+
+double meanDistanceMm(const Vertices& a, const Vertices& b) {
+  return 1e3 * (a - b).rowwise().norm().mean();
+}
+
+void score(const BilinearModel& model, const std::vector<EvalScene>& scenes,
+           const ImageFitResult& fit, Record& r) {
+  const BodyMeasurements& truth = scenes[0].truth;
+  r.seconds = fit.seconds;
+  if (fit.measurements) {
+    const BodyMeasurements& m = *fit.measurements;
+    r.height_cm = 100 * (m.height_m - truth.height_m);
+    r.weight_kg = m.weight_kg - truth.weight_kg;
+    const double fitted[3] = {m.chest_girth_m, m.waist_girth_m, m.hip_girth_m};
+    const double real[3] = {truth.chest_girth_m, truth.waist_girth_m, truth.hip_girth_m};
+    r.girth_cm = r.girth_ratio_pct = 0;
+    for (int g = 0; g < 3; ++g) {
+      r.girth_cm += 100 * std::abs(fitted[g] - real[g]) / 3;
+      const double ratio = real[g] / truth.height_m;
+      r.girth_ratio_pct += 100 * std::abs(fitted[g] / m.height_m - ratio) / ratio / 3;
+    }
+    const Vertices rest = centred(fit.rest_mesh), true_rest = centred(scenes[0].rest_tracking);
+    r.vertex_mm = meanDistanceMm(rest, true_rest);
+    r.vertex_mm_scaled = meanDistanceMm(rest * (truth.height_m / m.height_m), true_rest);
+  }
+  double posed = 0, iou = 0, focal = 0;
+  int perspective = 0;
+  cv::Mat footprint;
+  for (size_t i = 0; i < scenes.size(); ++i) {
+    const FittedImage& image = fit.images[i];
+    const Eigen::Isometry3d& T = image.camera.cam_from_world;
+    Vertices in_camera =
+        (image.mesh * T.linear().transpose()).rowwise() + T.translation().transpose();
+    posed += meanDistanceMm(centred(in_camera), centred(scenes[i].posed_tracking));
+    renderModelMask(image.mesh, model.triangles(), image.camera, {}, footprint);
+    iou += silhouetteIoU(footprint, scenes[i].image.mask, scenes[i].image.valid_region);
+    if (image.camera.isPerspective()) {
+      focal += 100 * std::abs(image.camera.K(0, 0) / scenes[i].camera.K(0, 0) - 1);
+      ++perspective;
+    }
+  }
+  r.posed_mm = posed / scenes.size();
+  r.iou = iou / scenes.size();
+  if (perspective) r.focal_pct = focal / perspective;
+}
+
+struct SubjectJob {
+  const MakehumanData& data;
+  const BilinearModel& model;
+  const FitEvaluationOptions& options;
+  const std::vector<cv::Mat>& backdrops;
+  const std::vector<std::string>& cases;
+  const std::vector<ScaleReference>& scales;
+};
+
+void fitOne(const SubjectJob& job, ImageFitter& fitter, const std::vector<EvalScene>& scenes,
+            ScaleReference scale, const ImageFitOptions& base, Record r, std::vector<Record>& out,
+            std::vector<std::string>& failures) {
+  ImageFitOptions options = base;
+  options.scale = scale;
+  std::vector<FitImage> images;
+  for (const EvalScene& scene : scenes) {
+    FitImage image = scene.image;
+    if (r.case_name == "auto_segmentation") image.mask = cv::Mat();
+    if (scale == ScaleReference::kFloor) image.floor = scene.floor;
+    if (scale == ScaleReference::kCameraHeight) {
+      image.floor = FloorInCamera{scene.floor.camera_height_m, std::nullopt, std::nullopt};
+    }
+    images.push_back(std::move(image));
+  }
+  if (scale == ScaleReference::kPersonHeight) options.person_height_m = scenes[0].truth.height_m;
+  // Strong perspective: 35 mm equivalent or wider, the subject within 2.5 m (horizontally,
+  // of the camera centre from the root above the floor's origin).
+  const Eigen::Vector3d centre = scenes[0].camera.center_in_world();
+  r.near = scenes.size() == 1 &&
+           scenes[0].camera.K(0, 0) <= 35.0 / 36.0 * scenes[0].camera.width + 1e-9 &&
+           std::hypot(centre.x(), centre.z()) <= 2.5;
+  try {
+    const ImageFitResult fit = fitter.fit(images, options);
+    score(job.model, scenes, fit, r);
+  } catch (const Error& e) {
+    r.failed = true;
+    failures.push_back(r.case_name + ", " + r.scale + (r.variant.empty() ? "" : ", " + r.variant) +
+                       ": " + e.what());
+  }
+  out.push_back(r);
+}
+
+void dumpCase(const SubjectJob& job, const std::vector<EvalScene>& scenes, int index,
+              const std::string& name) {
+  const std::filesystem::path dir =
+      job.options.dump_dir / ("subject" + std::to_string(index) + "_" + name);
+  FitInput input;
+  nlohmann::json truth;
+  for (const EvalScene& scene : scenes) {
+    input.images.push_back(scene.image);
+    if (name == "auto_segmentation") input.images.back().mask = cv::Mat();
+    input.images.back().floor = scene.floor;
+    truth["focal_px"].push_back(scene.camera.K(0, 0));
+  }
+  input.person_height_m = scenes[0].truth.height_m;
+  writeFitInput(input, dir / "fit.json");
+  const BodyMeasurements& m = scenes[0].truth;
+  truth["height_m"] = m.height_m;
+  truth["weight_kg"] = m.weight_kg;
+  truth["chest_girth_m"] = m.chest_girth_m;
+  truth["waist_girth_m"] = m.waist_girth_m;
+  truth["hip_girth_m"] = m.hip_girth_m;
+  std::ofstream(dir / "truth.json") << truth.dump(2) << '\n';
+}
+
+void runSubject(const SubjectJob& job, const Subject& subject, int index,
+                EvalSceneRenderer& renderer, ImageFitter& fitter, std::vector<Record>& out,
+                std::vector<std::string>& failures) {
+  for (size_t c = 0; c < job.cases.size(); ++c) {
+    const std::string& name = job.cases[c];
+    Random random = Random::derived(job.options.seed, 1000 * (index + 1) + c);
+    std::vector<bool> real;
+    const std::vector<EvalSceneOptions> scene_options =
+        caseScenes(name, subject.target.male, random, !job.backdrops.empty(), real);
+    std::vector<EvalScene> scenes;
+    for (size_t i = 0; i < scene_options.size(); ++i) {
+      scenes.push_back(
+          renderer.render(subject, scene_options[i], real[i] ? job.backdrops : kNoBackdrops));
+    }
+    if (!job.options.dump_dir.empty()) dumpCase(job, scenes, index, name);
+    for (ScaleReference scale : job.scales) {
+      Record r;
+      r.case_name = name;
+      r.scale = scaleReferenceName(scale);
+      const std::string prefix = "subject " + std::to_string(index) + ", ";
+      std::vector<std::string> messages;
+      fitOne(job, fitter, scenes, scale, job.options.fit, r, out, messages);
+      if (!job.options.comparisons) {
+        for (auto& m : messages) failures.push_back(prefix + m);
+        continue;
+      }
+      const bool scaled_by_floor =
+          scale == ScaleReference::kFloor || scale == ScaleReference::kCameraHeight;
+      if (name == "frontal") {
+        Record v = r;
+        v.variant = "markers_only";
+        ImageFitOptions o = job.options.fit;
+        o.use_silhouette = false;
+        fitOne(job, fitter, scenes, scale, o, v, out, messages);
+        if (!scaled_by_floor) {
+          v.variant = "orthographic_only";
+          o = job.options.fit;
+          o.orthographic_iterations = o.max_iterations;
+          fitOne(job, fitter, scenes, scale, o, v, out, messages);
+        }
+      } else if (name == "loose_clothes" && job.options.fit.silhouette_inside_weight < 1) {
+        Record v = r;
+        v.variant = "symmetric";
+        ImageFitOptions o = job.options.fit;
+        o.silhouette_inside_weight = 1;
+        fitOne(job, fitter, scenes, scale, o, v, out, messages);
+      } else if (name == "multi4") {
+        for (const EvalScene& scene : scenes) {
+          Record v = r;
+          v.variant = "independent";
+          v.group = index;
+          fitOne(job, fitter, {scene}, scale, job.options.fit, v, out, messages);
+        }
+      }
+      for (auto& m : messages) failures.push_back(prefix + m);
+    }
+  }
+}
+
+double meanOf(const std::vector<double>& v) {
+  double sum = 0;
+  int n = 0;
+  for (double x : v) {
+    if (std::isfinite(x)) sum += x, ++n;
+  }
+  return n ? sum / n : kNaN;
+}
+
+double sdOf(const std::vector<double>& v) {
+  const double mean = meanOf(v);
+  double sum = 0;
+  int n = 0;
+  for (double x : v) {
+    if (std::isfinite(x)) sum += (x - mean) * (x - mean), ++n;
+  }
+  return n > 1 ? std::sqrt(sum / (n - 1)) : kNaN;
+}
+
+FitErrors aggregate(const std::vector<const Record*>& records) {
+  FitErrors e;
+  std::vector<double> height, weight, girth, ratio, vertex, scaled, posed, iou, focal, near,
+      seconds, signed_height;
+  std::map<int, std::vector<double>> groups;
+  for (const Record* r : records) {
+    if (r->failed) {
+      ++e.failures;
+      continue;
+    }
+    ++e.fits;
+    height.push_back(std::abs(r->height_cm));
+    signed_height.push_back(r->height_cm);
+    weight.push_back(std::abs(r->weight_kg));
+    girth.push_back(r->girth_cm);
+    ratio.push_back(r->girth_ratio_pct);
+    vertex.push_back(r->vertex_mm);
+    scaled.push_back(r->vertex_mm_scaled);
+    posed.push_back(r->posed_mm);
+    iou.push_back(r->iou);
+    focal.push_back(r->focal_pct);
+    if (r->near) near.push_back(r->focal_pct);
+    seconds.push_back(r->seconds);
+    if (r->group >= 0) groups[r->group].push_back(r->height_cm);
+  }
+  e.height_cm = meanOf(height);
+  e.weight_kg = meanOf(weight);
+  e.girth_cm = meanOf(girth);
+  e.girth_ratio_pct = meanOf(ratio);
+  e.vertex_mm = meanOf(vertex);
+  e.vertex_mm_scaled = meanOf(scaled);
+  e.posed_mm = meanOf(posed);
+  e.iou = meanOf(iou);
+  e.focal_pct = meanOf(focal);
+  e.focal_pct_near = meanOf(near);
+  e.near_fits = static_cast<int>(near.size());
+  e.seconds = meanOf(seconds);
+  e.height_cm_spread = sdOf(signed_height);
+  std::vector<double> within;
+  for (const auto& [group, heights] : groups) within.push_back(sdOf(heights));
+  e.height_cm_spread_within = groups.empty() ? kNaN : meanOf(within);
+  return e;
+}
+
+}  // namespace
+
+void FitEvaluationOptions::Check() const {
+  if (subjects < 1) throw Error("eval fit: subjects must be >= 1");
+  if (threads < 1) throw Error("eval fit: threads must be >= 1");
+  for (const std::string& c : cases) {
+    if (std::find(kFitEvaluationCases.begin(), kFitEvaluationCases.end(), c) ==
+        kFitEvaluationCases.end()) {
+      throw Error("eval fit: unknown case \"" + c +
+                  "\" (frontal, unknown_focal, multi4, occluded, loose_clothes, "
+                  "auto_segmentation)");
+    }
+  }
+  fit.Check();
+}
+
+FitEvaluation evaluateFit(const MakehumanData& data, const TrackingTopology& topology,
+                          const BilinearModel& model, const FitEvaluationOptions& options,
+                          const std::function<void(int, int)>& progress) {
+  options.Check();
+  std::vector<std::string> cases = options.cases;
+  if (cases.empty()) cases.assign(kFitEvaluationCases.begin(), kFitEvaluationCases.end());
+  std::vector<ScaleReference> scales = options.scales;
+  if (scales.empty()) {
+    scales = {ScaleReference::kFloor, ScaleReference::kCameraHeight, ScaleReference::kPersonHeight,
+              ScaleReference::kNone};
+  }
+  PopulationOptions population;
+  population.subjects = options.subjects;
+  population.seed = options.seed;
+  if (!options.shared_data_dir.empty() &&
+      std::filesystem::exists(options.shared_data_dir / "ansur")) {
+    population.ansur_dir = options.shared_data_dir / "ansur";
+  }
+  const std::vector<Subject> subjects = samplePopulation(data, population);
+  const std::vector<cv::Mat> backdrops = options.shared_data_dir.empty()
+                                             ? std::vector<cv::Mat>()
+                                             : realBackdrops(options.shared_data_dir, 640, 480);
+  // The hall only: the other real backdrop (ryota.png inpainted) is nearly black.
+  const std::vector<cv::Mat> hall(backdrops.begin(),
+                                  backdrops.begin() + std::min<size_t>(1, backdrops.size()));
+  const SubjectJob job{data, model, options, hall, cases, scales};
+
+  std::vector<std::vector<Record>> records(subjects.size());
+  std::vector<std::vector<std::string>> failures(subjects.size());
+  std::atomic<int> next{0}, done{0};
+  std::mutex progress_mutex;
+  auto worker = [&] {
+    EvalSceneRenderer renderer(data, topology, model.markers());
+    ImageFitter fitter(model);
+    for (int i = next++; i < static_cast<int>(subjects.size()); i = next++) {
+      runSubject(job, subjects[i], i, renderer, fitter, records[i], failures[i]);
+      const int finished = ++done;
+      if (progress) {
+        std::lock_guard<std::mutex> lock(progress_mutex);
+        progress(finished, static_cast<int>(subjects.size()));
+      }
+    }
+  };
+  const int threads = std::min<int>(options.threads, static_cast<int>(subjects.size()));
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+
+  FitEvaluation evaluation;
+  evaluation.subjects = static_cast<int>(subjects.size());
+  std::map<std::string, std::map<std::string, std::map<std::string, std::vector<const Record*>>>>
+      grouped;  // [variant][case][scale]
+  for (size_t i = 0; i < subjects.size(); ++i) {
+    for (const Record& r : records[i]) grouped[r.variant][r.case_name][r.scale].push_back(&r);
+    for (const std::string& f : failures[i]) evaluation.failures.push_back(f);
+  }
+  for (const auto& [variant, by_case] : grouped) {
+    for (const auto& [name, by_scale] : by_case) {
+      for (const auto& [scale, list] : by_scale) {
+        if (variant.empty()) {
+          evaluation.cases[name][scale] = aggregate(list);
+        } else {
+          evaluation.comparisons[variant][name][scale] = aggregate(list);
+        }
+      }
+    }
+  }
+  return evaluation;
+}
+
+}  // namespace embody
