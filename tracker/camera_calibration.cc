@@ -131,64 +131,67 @@ double totalCost(const Model& model, const Data& data, double huber_px) {
   return cost;
 }
 
-// Gauss-Newton normal equations J^T W J and gradient J^T W r with IRLS weights; N is the
-// number of parameters, known at compile time so the per-point products are fixed-size.
-template <int N, typename Model>
-void normalEquations(const Model& model, const Data& data, double huber_px,
-                     Eigen::Matrix<double, N, N>& H, Eigen::Matrix<double, N, 1>& g) {
-  H.setZero();
-  g.setZero();
+// Gauss-Newton normal equations J^T W J and gradient J^T W r with IRLS weights, n =
+// model.numParams() parameters. One instantiation per model, with fixed capacity (no heap):
+// a template per parameter count made this unit take over ten minutes to compile under
+// the sanitizers, for no measurable speed (the products are at most 2 x 11).
+using ParamMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxParams, kMaxParams>;
+
+template <typename Model>
+void normalEquations(const Model& model, const Data& data, double huber_px, ParamMatrix& H,
+                     ParamVector& g) {
+  const int n = model.numParams();
+  H.setZero(n, n);
+  g.setZero(n);
   Eigen::Vector2d r;
-  PointJacobian J(2, N);
-  Eigen::Matrix<double, 2, N> Jf;
+  PointJacobian J(2, n);
   for (int i = 0; i < data.size(); ++i) {
     const double w = data.weight(i);
     if (w == 0) continue;
     if (!model.residual(i, r, &J)) continue;
     const double wi = w * robustWeight(r.squaredNorm(), huber_px);
-    Jf = J.template leftCols<N>();
-    // Fixed-size lazy products: Eigen's rank update would go through its GEMM kernel.
-    H.noalias() += (wi * Jf.transpose()).lazyProduct(Jf);
-    g.noalias() += wi * Jf.transpose() * r;
+    H.noalias() += wi * J.leftCols(n).transpose() * J.leftCols(n);
+    g.noalias() += wi * J.leftCols(n).transpose() * r;
   }
   for (int k = 0; k < model.priorCount(); ++k) {  // Gaussian priors: plain least squares
     model.prior(k, r, &J);
-    Jf = J.template leftCols<N>();
-    H.noalias() += Jf.transpose().lazyProduct(Jf);
-    g.noalias() += Jf.transpose() * r;
+    H.noalias() += J.leftCols(n).transpose() * J.leftCols(n);
+    g.noalias() += J.leftCols(n).transpose() * r;
   }
 }
 
-template <int N>
-double conditioningOf(const Eigen::Matrix<double, N, N>& H) {
-  Eigen::Matrix<double, N, 1> d;
-  for (int k = 0; k < N; ++k) {
+double conditioningOf(const ParamMatrix& H) {
+  const int n = static_cast<int>(H.rows());
+  ParamVector d(n);
+  for (int k = 0; k < n; ++k) {
     if (!(H(k, k) > 0)) return 0;
     d(k) = 1 / std::sqrt(H(k, k));
   }
-  const Eigen::Matrix<double, N, N> C = d.asDiagonal() * H * d.asDiagonal();
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, N, N>> eigen(C, Eigen::EigenvaluesOnly);
-  const double lo = eigen.eigenvalues()(0), hi = eigen.eigenvalues()(N - 1);
+  const ParamMatrix C = d.asDiagonal() * H * d.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<ParamMatrix> eigen(C, Eigen::EigenvaluesOnly);
+  const double lo = eigen.eigenvalues()(0), hi = eigen.eigenvalues()(n - 1);
   if (!(hi > 0) || !(lo > 0)) return 0;
   return std::sqrt(lo / hi);
 }
 
-template <int N, typename Model>
-SolverResult levenbergMarquardtN(Model& model, const Data& data, double huber_px,
-                                 int max_iterations) {
+template <typename Model>
+SolverResult levenbergMarquardt(Model& model, const Data& data, double huber_px,
+                                int max_iterations) {
+  const int n = model.numParams();
+  if (n > kMaxParams) throw Error("levenbergMarquardt: unsupported parameter count");
   SolverResult result;
   result.cost = totalCost(model, data, huber_px);
-  Eigen::Matrix<double, N, N> H, A;
-  Eigen::Matrix<double, N, 1> g, delta;
-  // Zero-padded to the capacity: the model reads only its own N entries.
+  ParamMatrix H, A;
+  ParamVector g, delta;
+  // Zero-padded to the capacity: the model reads only its own n entries.
   ParamVector step = ParamVector::Zero(kMaxParams);
   double lambda = 1e-3;
   if (std::isfinite(result.cost)) {
     for (int iteration = 0; iteration < max_iterations; ++iteration) {
-      normalEquations<N>(model, data, huber_px, H, g);
+      normalEquations(model, data, huber_px, H, g);
       result.iterations = iteration + 1;
-      if (result.cost <= 1e-24 ||
-          g.template lpNorm<Eigen::Infinity>() <= 1e-14 * (1 + result.cost)) {
+      if (result.cost <= 1e-24 || g.lpNorm<Eigen::Infinity>() <= 1e-14 * (1 + result.cost)) {
         result.converged = true;
         break;
       }
@@ -196,14 +199,14 @@ SolverResult levenbergMarquardtN(Model& model, const Data& data, double huber_px
       double new_cost = kInf;
       for (int attempt = 0; attempt < 12 && !accepted; ++attempt) {
         A = H;
-        for (int k = 0; k < N; ++k) A(k, k) += lambda * H(k, k) + 1e-12 * (1 + H(k, k));
+        for (int k = 0; k < n; ++k) A(k, k) += lambda * H(k, k) + 1e-12 * (1 + H(k, k));
         delta = -A.ldlt().solve(g);
         if (!delta.allFinite()) {
           lambda *= 10;
           continue;
         }
         Model trial = model;
-        step.template head<N>() = delta;
+        step.head(n) = delta;
         trial.apply(step);
         new_cost = totalCost(trial, data, huber_px);
         if (new_cost < result.cost) {
@@ -226,32 +229,9 @@ SolverResult levenbergMarquardtN(Model& model, const Data& data, double huber_px
       }
     }
   }
-  normalEquations<N>(model, data, 0.0, H, g);
-  result.conditioning = conditioningOf<N>(H);
+  normalEquations(model, data, 0.0, H, g);
+  result.conditioning = conditioningOf(H);
   return result;
-}
-
-template <typename Model>
-SolverResult levenbergMarquardt(Model& model, const Data& data, double huber_px,
-                                int max_iterations) {
-  switch (model.numParams()) {
-    case 3:
-      return levenbergMarquardtN<3>(model, data, huber_px, max_iterations);
-    case 6:
-      return levenbergMarquardtN<6>(model, data, huber_px, max_iterations);
-    case 7:
-      return levenbergMarquardtN<7>(model, data, huber_px, max_iterations);
-    case 8:
-      return levenbergMarquardtN<8>(model, data, huber_px, max_iterations);
-    case 9:
-      return levenbergMarquardtN<9>(model, data, huber_px, max_iterations);
-    case 10:
-      return levenbergMarquardtN<10>(model, data, huber_px, max_iterations);
-    case 11:
-      return levenbergMarquardtN<11>(model, data, huber_px, max_iterations);
-    default:
-      throw Error("levenbergMarquardt: unsupported parameter count");
-  }
 }
 
 template <typename Model>

@@ -105,6 +105,9 @@ void ImageFitOptions::Check() const {
   require(silhouette_inside_weight >= 0 && silhouette_inside_weight <= 1,
           "silhouette_inside_weight must be within [0, 1]");
   require(floor_contact_vertices >= 1, "floor_contact_vertices must be >= 1");
+  require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
+  require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
+  segmentation.Check();
   require((scale != ScaleReference::kFloor && scale != ScaleReference::kCameraHeight) ||
               orthographic_iterations < max_iterations,
           "scale: \"floor\" and \"camera_height\" need perspective iterations "
@@ -137,6 +140,7 @@ struct ImageFitter::Impl {
   BilinearModel::Workspace workspace;
   LaplaceDeformation laplace;
   LaplaceConstraints constraints;
+  PersonSegmenter segmenter;
   ShapeEvidence evidence;
   std::vector<Eigen::Vector3d> points_3d;
   std::vector<Eigen::Vector2d> pixels;
@@ -168,10 +172,12 @@ void ImageFitter::Impl::prepareImage(ImageState& s, const FitImage& image, int i
   s.name = "image " + std::to_string(index) +
            (image.image_file.empty() ? "" : " (" + image.image_file.string() + ")");
   checkFitImage(image, s.name);
-  if (image.mask.empty()) throw Error(s.name + ": no mask (segment the image first)");
-  const SilhouetteStatus status = extractSilhouette(image.mask, o.silhouette, s.silhouette);
-  if (status != SilhouetteStatus::kOk) {
-    throw Error(s.name + ": the mask gives no usable silhouette (" + toString(status) + ")");
+  if (o.use_silhouette) {
+    if (image.mask.empty()) throw Error(s.name + ": no mask");
+    const SilhouetteStatus status = extractSilhouette(image.mask, o.silhouette, s.silhouette);
+    if (status != SilhouetteStatus::kOk) {
+      throw Error(s.name + ": the mask gives no usable silhouette (" + toString(status) + ")");
+    }
   }
   for (const ImageMarker& m : image.markers) {
     BodyPoint point = bodyPoint(model, m.marker);
@@ -227,7 +233,7 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
   for (const ImageCamera& camera : candidates) {
     s.model_silhouette.compute(mean_body, model.triangles(), camera, o.model_silhouette);
     cv::Mat footprint = s.model_silhouette.mask();
-    if (footprint.size() != s.input->mask.size()) {
+    if (!s.input->mask.empty() && footprint.size() != s.input->mask.size()) {
       cv::resize(footprint, footprint, s.input->mask.size(), 0, 0, cv::INTER_NEAREST);
     }
     double sq = 0;
@@ -235,8 +241,10 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
       sq += (camera.project(points_3d[i]) - pixels[i]).squaredNorm();
     }
     const double rms = std::sqrt(sq / pixels.size());
-    const double score =
-        silhouetteIoU(footprint, s.input->mask, s.input->valid_region) - 2.0 * rms / extent_px;
+    const double overlap = s.input->mask.empty()
+                               ? 0.0
+                               : silhouetteIoU(footprint, s.input->mask, s.input->valid_region);
+    const double score = overlap - 2.0 * rms / extent_px;
     if (score > best_score) {
       best_score = score;
       s.out.camera = camera;
@@ -246,7 +254,9 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
   s.out.world_from_body = Eigen::Isometry3d::Identity();
   s.out.mesh = mean_body;
   s.body = mean_body;  // the body frame's mean body: the first iteration's change is from it
-  s.matcher.setImage(s.silhouette, s.out.camera, s.input->valid_region, o.correspondences);
+  if (o.use_silhouette) {
+    s.matcher.setImage(s.silhouette, s.out.camera, s.input->valid_region, o.correspondences);
+  }
 }
 
 // Eq. 7 for the markers, Eq. 8 for the silhouette pairs of the current mesh.
@@ -349,7 +359,11 @@ void ImageFitter::Impl::standOnFloor(ImageState& s, const ImageFitOptions& o) {
 
 void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
   s.model_silhouette.compute(s.out.mesh, model.triangles(), s.out.camera, o.model_silhouette);
-  s.matcher.match(s.model_silhouette.outline(), s.pairs);
+  if (o.use_silhouette) {
+    s.matcher.match(s.model_silhouette.outline(), s.pairs);
+  } else {
+    s.pairs.clear();
+  }
   s.out.markers.clear();
   for (size_t i = 0; i < s.markers.size(); ++i) {
     FittedMarker m;
@@ -358,6 +372,8 @@ void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
     m.fitted_px = s.out.camera.project(s.points[i].evaluate(s.out.mesh));
     s.out.markers.push_back(m);
   }
+  s.matched = true;
+  if (s.input->mask.empty()) return;
   cv::Mat model_mask = s.model_silhouette.mask();
   if (model_mask.size() != s.input->mask.size()) {
     cv::Mat full;
@@ -365,7 +381,6 @@ void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
     model_mask = full;
   }
   s.out.iou = silhouetteIoU(model_mask, s.input->mask, s.input->valid_region);
-  s.matched = true;
 }
 
 void ImageFitter::Impl::holdHeight(double height_m) {
@@ -394,6 +409,50 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
   const auto start = Clock::now();
   options.Check();
   if (images.empty()) throw Error("ImageFitter::fit: no image");
+  bool unsegmented = false;
+  for (const FitImage& image : images) unsegmented = unsegmented || image.mask.empty();
+  if (!unsegmented || !options.use_silhouette) return fitOnce(images, options, progress);
+  // Sec. 4.2: the markers' fit seeds GrabCut; each round's fit seeds the next.
+  ImageFitOptions markers_only = options;
+  markers_only.use_silhouette = false;
+  markers_only.max_iterations = options.segmentation_marker_iterations;
+  markers_only.orthographic_iterations =
+      std::min(options.orthographic_iterations, markers_only.max_iterations);
+  if (markers_only.orthographic_iterations >= markers_only.max_iterations &&
+      (options.scale == ScaleReference::kFloor || options.scale == ScaleReference::kCameraHeight)) {
+    markers_only.orthographic_iterations = markers_only.max_iterations - 1;
+  }
+  ImageFitResult result = fitOnce(images, markers_only, {});
+  std::vector<FitImage> segmented = images;
+  cv::Mat footprint;
+  for (int round = 0; round < options.segmentation_rounds; ++round) {
+    for (size_t i = 0; i < images.size(); ++i) {
+      if (!images[i].mask.empty()) continue;
+      const FittedImage& fitted = result.images[i];
+      renderModelMask(fitted.mesh, impl_->model.triangles(), fitted.camera, {}, footprint);
+      cv::Mat mask;
+      try {
+        impl_->segmenter.segment(images[i].image, footprint, images[i].markers,
+                                 images[i].valid_region, options.segmentation, mask);
+      } catch (const Error& e) {
+        throw Error("image " + std::to_string(i) + ": automatic segmentation: " + e.what());
+      }
+      segmented[i].mask = mask;
+    }
+    result =
+        fitOnce(segmented, options, round + 1 == options.segmentation_rounds ? progress : nullptr);
+  }
+  for (size_t i = 0; i < images.size(); ++i) {
+    if (images[i].mask.empty()) result.images[i].segmentation = segmented[i].mask;
+  }
+  result.seconds = secondsSince(start);
+  return result;
+}
+
+ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
+                                    const ImageFitOptions& options,
+                                    const std::function<void(int, int)>& progress) {
+  const auto start = Clock::now();
   Impl& m = *impl_;
   const BilinearModel& model = m.model;
   if (options.scale == ScaleReference::kPersonHeight && !model.hasMeasurementRegressor()) {

@@ -30,6 +30,7 @@
 #include "tracker/laplace_deformation.h"
 #include "tracker/markers.h"
 #include "tracker/model_silhouette.h"
+#include "tracker/person_segmentation.h"
 #include "tracker/silhouette.h"
 #include "tracker/silhouette_correspondences.h"
 
@@ -52,7 +53,13 @@ struct ImageFitOptions {
   // global motion is left out, since body and camera may slide together along the view
   // where the focal length is weakly determined).
   double convergence_m = 0.5e-3;
-  bool use_silhouette = true;  // false: markers only
+  bool use_silhouette = true;  // false: markers only (no mask needed)
+  // Images without a mask are segmented automatically (Sec. 4.2): the body fitted to the
+  // markers alone seeds GrabCut (tracker/person_segmentation.h), the fit runs on its mask,
+  // and each further round seeds GrabCut again with the better fit.
+  int segmentation_rounds = 2;
+  int segmentation_marker_iterations = 4;  // the markers-only fit that seeds the first round
+  PersonSegmentationOptions segmentation;
   // Constraint weights: a marker's ray times its confidence, a silhouette plane (their
   // sum over all planes of an image is scaled to silhouette_weight times the markers').
   double marker_weight = 1.0;
@@ -119,6 +126,7 @@ struct FittedImage {
   // from the body) and the last scale step (1 when the body stands on it).
   std::optional<FloorInCamera> floor;
   double floor_scale = 1.0;
+  cv::Mat segmentation;  // the automatic segmentation's mask (CV_8UC1), for an image without one
 };
 
 struct ImageFitResult {
@@ -151,15 +159,18 @@ class ImageFitter {
   explicit ImageFitter(const BilinearModel& model);
   ~ImageFitter();
 
-  // Fits `images` (their masks are required here; automatic segmentation is the caller's)
-  // with the shape shared by all of them. `progress(iteration, max_iterations)` after
-  // each iteration. Throws embody::Error naming the image for: no image, a missing mask,
-  // an unusable silhouette (empty, too small), fewer than 3 markers the model can place,
-  // bad options.
+  // Fits `images` with the shape shared by all of them; images without a mask are
+  // segmented automatically (ImageFitOptions::segmentation_rounds). `progress(iteration,
+  // max_iterations)` after each iteration. Throws embody::Error naming the image for: no image, a
+  // missing mask, an unusable silhouette (empty, too small), fewer than 3 markers the model can
+  // place, bad options.
   ImageFitResult fit(const std::vector<FitImage>& images, const ImageFitOptions& options = {},
                      const std::function<void(int, int)>& progress = {});
 
  private:
+  // One fit of images that all have masks (or of markers alone).
+  ImageFitResult fitOnce(const std::vector<FitImage>& images, const ImageFitOptions& options,
+                         const std::function<void(int, int)>& progress);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
