@@ -337,6 +337,16 @@ void printFitRow(const std::string& label, const FitErrors& e) {
 }
 
 int runEvalFit(const FitEvalArgs& args) {
+  FitEvaluationOptions options = args.options;
+  options.cases = args.cases;
+  for (const std::string& name : args.scales) {
+    const std::optional<ScaleReference> r = scaleReferenceFromName(name);
+    if (!r) throw Error("eval fit: unknown scale reference \"" + name + "\"");
+    options.scales.push_back(*r);
+  }
+  options.comparisons = !args.no_comparisons;
+  options.shared_data_dir = existingOrEmpty(args.shared);
+  options.Check();  // before minutes of loading
   if (!std::filesystem::exists(args.model)) {
     throw Error("eval fit: no model at " + args.model + " (scripts/setup.sh builds the default)");
   }
@@ -350,15 +360,6 @@ int runEvalFit(const FitEvalArgs& args) {
   if (topology.vertexCount() != model.vertexCount()) {
     throw Error("eval fit: " + args.database + " is not the database of " + args.model);
   }
-  FitEvaluationOptions options = args.options;
-  options.cases = args.cases;
-  for (const std::string& name : args.scales) {
-    const std::optional<ScaleReference> r = scaleReferenceFromName(name);
-    if (!r) throw Error("eval fit: unknown scale reference \"" + name + "\"");
-    options.scales.push_back(*r);
-  }
-  options.comparisons = !args.no_comparisons;
-  options.shared_data_dir = existingOrEmpty(args.shared);
   ProgressBar bar(!args.quiet);
   const FitEvaluation e = evaluateFit(data, topology, model, options, [&](int done, int total) {
     bar.update("eval fit", done, total);
@@ -438,6 +439,15 @@ Command addEvalCommand(CLI::App& app) {
       ->delimiter(',');
   fit->add_option("--dump", fit_args->options.dump_dir,
                   "Write each case as a fit file (and its truth) into this folder");
+  fit->add_option("--silhouette-inside-weight", fit_args->options.fit.silhouette_inside_weight,
+                  "Weight of silhouette pairs where the body lies inside the silhouette (clothes)")
+      ->capture_default_str();
+  fit->add_option("--focal-prior-mm", fit_args->options.fit.perspective.focal_prior_35mm,
+                  "The focal prior's lens, 35 mm equivalent (0: none)")
+      ->capture_default_str();
+  fit->add_option("--focal-prior-sd", fit_args->options.fit.perspective.focal_prior_log_sd,
+                  "The focal prior's s.d. of log f")
+      ->capture_default_str();
   fit->add_flag("--no-comparisons", fit_args->no_comparisons,
                 "Leave out the orthographic-only, markers-only, symmetric and independent fits");
   fit->add_flag("--json", fit_args->json, "Print the figures as one JSON object on the last line");

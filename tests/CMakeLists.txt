@@ -103,6 +103,10 @@ set_tests_properties(apps_replay_missing_message PROPERTIES
   PASS_REGULAR_EXPRESSION "error: .*/nonexistent/clip.json")
 add_test(NAME apps_fit_missing COMMAND embody fit /nonexistent/fit.json)
 set_tests_properties(apps_fit_missing PROPERTIES PASS_REGULAR_EXPRESSION "error: .*/nonexistent/fit.json")
+add_test(NAME apps_eval_fit_unknown_case COMMAND embody eval fit --cases frontal,nope)
+set_tests_properties(apps_eval_fit_unknown_case PROPERTIES PASS_REGULAR_EXPRESSION "error: eval fit: unknown case \"nope\"")
+add_test(NAME apps_eval_fit_unknown_scale COMMAND embody eval fit --scales floor,metres)
+set_tests_properties(apps_eval_fit_unknown_scale PROPERTIES PASS_REGULAR_EXPRESSION "error: eval fit: unknown scale reference \"metres\"")
 # Every command-line test takes well under a second (the bundled replay: a few).
 get_property(tests DIRECTORY PROPERTY TESTS)
 list(FILTER tests INCLUDE REGEX "^apps_")

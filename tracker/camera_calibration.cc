@@ -350,8 +350,9 @@ bool affineStart(const Data& data, Eigen::Matrix3d& R) {
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(S);
   if (!(eigen.eigenvalues()(0) > 1e-4 * eigen.eigenvalues()(2))) return false;
   const Eigen::Matrix<double, 2, 3> A = C * S.inverse();
-  Eigen::JacobiSVD<Eigen::Matrix<double, 2, 3>> svd(A, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::Matrix<double, 2, 3> rows = svd.matrixU() * svd.matrixV().leftCols<2>().transpose();
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(Eigen::MatrixXd(A),
+                                        Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Matrix<double, 2, 3> rows = svd.matrixU() * svd.matrixV().leftCols(2).transpose();
   R.row(0) = rows.row(0);
   R.row(1) = rows.row(1);
   R.row(2) = rows.row(0).cross(rows.row(1));
@@ -743,19 +744,21 @@ Eigen::Matrix<double, 3, 4> solveDlt(const std::vector<Eigen::Vector3d>& points_
     Sy += u.y() * XX;
     Sr += u.squaredNorm() * XX;
   }
-  Eigen::Matrix<double, 12, 12> AtA = Eigen::Matrix<double, 12, 12>::Zero();
+  // Dynamic-size (the solver's fixed 12 x 12 instantiation took minutes to compile under
+  // the sanitizers; the run time is the same).
+  Eigen::MatrixXd AtA = Eigen::MatrixXd::Zero(12, 12);
   AtA.block<4, 4>(0, 0) = S0;
   AtA.block<4, 4>(4, 4) = S0;
   AtA.block<4, 4>(0, 8) = AtA.block<4, 4>(8, 0) = -Sx;
   AtA.block<4, 4>(4, 8) = AtA.block<4, 4>(8, 4) = -Sy;
   AtA.block<4, 4>(8, 8) = Sr;
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 12, 12>> eigen(AtA);
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(AtA);
   const auto& lambda = eigen.eigenvalues();  // ascending
   const double second_smallest = std::sqrt(std::max(lambda(1), 0.0) / lambda(11));
   if (!(second_smallest > degenerate_singular_ratio))
     throw Error("solveDlt: the correspondences are degenerate (second smallest singular value " +
                 str(second_smallest) + " of the largest; coplanar or repeated points?)");
-  const Eigen::Matrix<double, 12, 1> p = eigen.eigenvectors().col(0);
+  const Eigen::VectorXd p = eigen.eigenvectors().col(0);
   Eigen::Matrix<double, 3, 4> P_normalised;
   P_normalised << p.segment<4>(0).transpose(), p.segment<4>(4).transpose(),
       p.segment<4>(8).transpose();

@@ -105,6 +105,8 @@ void ImageFitOptions::Check() const {
   require(silhouette_inside_weight >= 0 && silhouette_inside_weight <= 1,
           "silhouette_inside_weight must be within [0, 1]");
   require(floor_contact_vertices >= 1, "floor_contact_vertices must be >= 1");
+  require(max_start_lean_rad >= 0 && max_start_lean_rad <= M_PI / 2,
+          "max_start_lean_rad must be within [0, pi/2]");
   require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
   require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
   segmentation.Check();
@@ -124,7 +126,16 @@ void ImageFitOptions::Check() const {
 
 struct ImageFitter::Impl {
   explicit Impl(const BilinearModel& m)
-      : model(m), laplace(m.vertexCount(), m.triangles(), keypointVertexSets(m)) {}
+      : model(m),
+        laplace(m.vertexCount(), m.triangles(), keypointVertexSets(m)),
+        head_top(bodyPoint(m, Marker::kHeadTop)),
+        left_ankle(bodyPoint(m, Marker::kLeftAnkle)),
+        right_ankle(bodyPoint(m, Marker::kRightAnkle)) {
+    if (left_ankle.empty() || right_ankle.empty()) {
+      left_ankle = bodyPoint(m, Marker::kLeftFoot);
+      right_ankle = bodyPoint(m, Marker::kRightFoot);
+    }
+  }
 
   // The Laplace deformation couples a multi-vertex point's vertices in its fixed pattern.
   static std::vector<std::vector<int>> keypointVertexSets(const BilinearModel& m) {
@@ -160,7 +171,8 @@ struct ImageFitter::Impl {
   // kFloor, kCameraHeight: scales the deformed body about the camera centre so that its
   // lowest points stand on the floor.
   void standOnFloor(ImageState& s, const ImageFitOptions& o);
-  std::vector<double> heights;  // scratch: the vertices' distances below the camera
+  std::vector<double> heights;                  // scratch: the vertices' distances below the camera
+  BodyPoint head_top, left_ankle, right_ankle;  // kCameraHeight's vertical
   // The current body under the current camera: its footprint, ICP pairs, where it puts
   // the markers, and the IoU. Run once after each change of the body or the camera.
   void match(ImageState& s, const ImageFitOptions& o);
@@ -216,8 +228,16 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
   for (const Eigen::Vector2d& p : pixels) extent.extend(p);
   const double extent_px = std::max(1.0, extent.sizes().maxCoeff());
   const CameraFit best = fitOrthographicCamera(points_3d, pixels, weights, size.width, size.height);
-  std::vector<ImageCamera> candidates{best.camera};
-  if (best.ambiguous) candidates.push_back(best.mirror_camera);
+  // A nearly planar marker set barely fixes how far the body leans towards or away from
+  // the camera: the markers' own rotation is a candidate only when its lean (the body's
+  // up axis out of the image plane) is one a photo of a standing person shows.
+  std::vector<ImageCamera> candidates;
+  auto plausibleLean = [&](const ImageCamera& camera) {
+    const double out_of_plane = (camera.cam_from_world.linear() * Eigen::Vector3d::UnitY()).z();
+    return std::abs(out_of_plane) <= std::sin(o.max_start_lean_rad);
+  };
+  if (plausibleLean(best.camera)) candidates.push_back(best.camera);
+  if (best.ambiguous && plausibleLean(best.mirror_camera)) candidates.push_back(best.mirror_camera);
   const Eigen::Matrix3d facing = Eigen::Vector3d(1, -1, -1).asDiagonal();  // body +z to camera
   for (double turn_deg : {0.0, 180.0}) {
     for (double yaw_deg : {0.0, -20.0, 20.0, -40.0, 40.0}) {
@@ -333,8 +353,13 @@ void ImageFitter::Impl::standOnFloor(ImageState& s, const ImageFitOptions& o) {
   if (o.scale == ScaleReference::kFloor) {
     down = given.downInCamera();
   } else {
-    // The body's up axis is vertical for a standing person: gravity is its opposite.
-    down = -(cam_from_world.linear() * s.out.world_from_body.linear().col(1)).normalized();
+    // A standing person's feet are below their head: gravity is taken along the line from
+    // the head's top to the ankles' midpoint (the feet's anchors without a keypoint
+    // regressor) of the synthesised body.
+    const Eigen::Vector3d head = head_top.evaluate(s.out.mesh);
+    const Eigen::Vector3d feet =
+        0.5 * (left_ankle.evaluate(s.out.mesh) + right_ankle.evaluate(s.out.mesh));
+    down = (cam_from_world.linear() * (feet - head)).normalized();
     used.tilt_rad = std::asin(std::clamp(down.z(), -1.0, 1.0));
     used.roll_rad = std::atan2(down.x(), down.y());
   }
@@ -495,6 +520,9 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
       if (!m.laplace.solve(s.out.mesh, m.constraints, s.deformed)) {
         throw Error(s.name + ": the Laplace deformation's factorisation failed");
       }
+      if (!s.deformed.allFinite()) {
+        throw Error(s.name + ": the fit diverged (the deformed body is not finite)");
+      }
       if (on_floor && s.out.camera.isPerspective()) m.standOnFloor(s, options);
       model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
     }
@@ -513,6 +541,8 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
                    model.predictMeasurements(result.x).height_m);
     }
     result.x = model.solveShape(m.evidence, options.shape_prior_weight);
+    if (!result.x.x.allFinite())
+      throw Error("ImageFitter::fit: the fit diverged (the shape is not finite)");
     for (ImageState& s : states) {
       model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
       model.synthesize(result.x, s.out.y, s.out.world_from_body, m.workspace, s.out.mesh);

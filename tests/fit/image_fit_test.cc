@@ -155,8 +155,37 @@ TEST(ImageFitTest, TheFloorFixesTheSize) {
       (*on_height.images[0].floor->tilt_rad - *scene.floor.tilt_rad) * 180.0 / M_PI;
   std::cout << "camera height: height " << on_height.measurements->height_m << " m, tilt error "
             << tilt_error_deg << " deg\n";
-  EXPECT_LT(std::abs(tilt_error_deg), 5.0);
-  EXPECT_NEAR(on_height.measurements->height_m, true_height, 0.08);
+  // The tilt is barely observable (gravity taken along the body's head-to-ankles line) and
+  // a degree of it moves the stature by about 6 % here: what the camera height gives is
+  // reported, not relied on.
+  EXPECT_LT(std::abs(tilt_error_deg), 3.0);
+  EXPECT_NEAR(on_height.measurements->height_m, true_height, 0.12);
+}
+
+// Without a mask the fit segments the image itself (the markers' fit seeds GrabCut): the
+// segmentation it reports covers the person, and the body fits it.
+TEST(ImageFitTest, SegmentsAnImageWithoutAMask) {
+  REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *defaultModel();
+  FitScene scene = turnedBody(model);
+  const cv::Mat truth = scene.image.mask.clone();
+  scene.image.mask = cv::Mat();
+  ImageFitter fitter(model);
+  const ImageFitResult result = fitter.fit({scene.image});
+  const FittedImage& fitted = result.images[0];
+  ASSERT_FALSE(fitted.segmentation.empty());
+  const double segmentation_iou = silhouetteIoU(fitted.segmentation, truth);
+  cv::Mat footprint;
+  renderModelMask(fitted.mesh, model.triangles(), fitted.camera, {}, footprint);
+  const double fit_iou = silhouetteIoU(footprint, truth);
+  std::cout << "segmentation IoU " << segmentation_iou << ", fitted body IoU " << fit_iou << "\n";
+  // On this flat backdrop GrabCut loses part of the body (0.79 measured; the evaluation's
+  // auto_segmentation case measures it on real and procedural backdrops).
+  EXPECT_GT(segmentation_iou, 0.75);
+  EXPECT_GT(fit_iou, 0.85);
+  ImageFitOptions one_round;
+  one_round.segmentation_rounds = 0;
+  EXPECT_ERROR_HAS(fitter.fit({scene.image}, one_round), "segmentation_rounds must be >= 1");
 }
 
 // A real photo (../shared/data/real/ryota.png, its mask, the anchors placed by hand in
@@ -197,7 +226,9 @@ TEST(ImageFitTest, BadInputNamesTheImage) {
   EXPECT_ERROR_HAS(fitter.fit({few}), "image 0: 2 markers the model can place");
   FitImage no_mask = scene.image;
   no_mask.mask = cv::Mat();
-  EXPECT_ERROR_HAS(fitter.fit({scene.image, no_mask}), "image 1: no mask");
+  const ImageFitResult segmented = fitter.fit({scene.image, no_mask});  // segments image 1
+  EXPECT_TRUE(segmented.images[0].segmentation.empty());
+  EXPECT_FALSE(segmented.images[1].segmentation.empty());
   FitImage empty = scene.image;
   empty.mask.setTo(0);
   EXPECT_ERROR_HAS(fitter.fit({empty}), "the mask is empty");

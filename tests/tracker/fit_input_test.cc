@@ -100,6 +100,48 @@ TEST_F(FitInputFile, ReadsImagesMasksMarkersAndReferences) {
   EXPECT_EQ(input.resolvedScale(), ScaleReference::kPersonHeight);
 }
 
+// What writeFitInput writes, readFitInput reads back: images, masks, valid regions,
+// markers, intrinsics, floors, the person's height and the scale reference.
+TEST_F(FitInputFile, WrittenInputReadsBack) {
+  FitInput input = readFitInput(write(R"({
+    "images": [{"image": "photo.png", "mask": "mask.png",
+                "markers": {"head_top": [40, 10], "left_ankle": [35, 108, 0.5]},
+                "intrinsics": {"fx": 100, "fy": 101, "cx": 39.5, "cy": 59.5},
+                "floor": {"camera_height_m": 1.3, "tilt_deg": 10, "roll_deg": -2}},
+               {"image": "photo.png", "valid_region": "mask.png",
+                "floor": {"camera_height_m": 1.1}}],
+    "person_height_m": 1.72, "scale": "camera_height"})"));
+  const std::filesystem::path copy = dir_ / "copy" / "fit.json";
+  writeFitInput(input, copy);
+  const FitInput back = readFitInput(copy);
+  ASSERT_EQ(back.images.size(), 2u);
+  for (size_t i = 0; i < 2; ++i) {
+    const FitImage &a = input.images[i], &b = back.images[i];
+    EXPECT_EQ(cv::norm(a.image, b.image, cv::NORM_INF), 0);
+    EXPECT_EQ(a.mask.empty(), b.mask.empty());
+    if (!a.mask.empty()) {
+      EXPECT_EQ(cv::norm(a.mask, b.mask, cv::NORM_INF), 0);
+    }
+    EXPECT_EQ(a.valid_region.empty(), b.valid_region.empty());
+    ASSERT_EQ(a.markers.size(), b.markers.size());
+    for (size_t k = 0; k < a.markers.size(); ++k) {
+      EXPECT_EQ(a.markers[k].marker, b.markers[k].marker);
+      EXPECT_EQ(a.markers[k].pixel, b.markers[k].pixel);
+      EXPECT_EQ(a.markers[k].confidence, b.markers[k].confidence);
+    }
+    ASSERT_EQ(a.floor.has_value(), b.floor.has_value());
+    EXPECT_EQ(a.floor->camera_height_m, b.floor->camera_height_m);
+    EXPECT_EQ(a.floor->tilt_rad.has_value(), b.floor->tilt_rad.has_value());
+  }
+  ASSERT_TRUE(back.images[0].K);
+  EXPECT_NEAR((*back.images[0].K)(1, 1), 101, 1e-12);
+  EXPECT_NEAR(*back.images[0].floor->roll_rad, -2 * M_PI / 180, 1e-12);
+  EXPECT_EQ(back.person_height_m, 1.72);
+  EXPECT_EQ(back.scale, ScaleReference::kCameraHeight);
+  input.images[0].markers.push_back(input.images[0].markers[0]);  // a repeated marker
+  EXPECT_ERROR_HAS(writeFitInput(input, copy), "given twice");
+}
+
 TEST_F(FitInputFile, ScaleReferenceIsResolvedAndChecked) {
   const char* floor = R"({"images": [{"image": "photo.png", "mask": "mask.png",
       "floor": {"camera_height_m": 1.3, "tilt_deg": 3, "roll_deg": 0}}]%s})";
