@@ -76,6 +76,8 @@ target_compile_definitions(embody_fit_tests PRIVATE
 # share the cores from the start (relative minutes of a release run).
 set_tests_properties(synth model_training model_evaluation PROPERTIES COST 5)
 set_tests_properties(body PROPERTIES COST 1)
+# The image fit runs several full fits (minutes under the sanitizers): early, beside synth.
+set_tests_properties(fit PROPERTIES COST 3)
 
 # The command line: version, help of every subcommand, the main job on a bundled
 # recording, and a clear error for a missing file.
