@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "core/error.h"
+#include "model/anchor_markers.h"
 #include "model/bilinear_model_internal.h"
 #include "model/rotation.h"
 
@@ -82,28 +83,7 @@ void ModelState::chooseCoreAndMarkers() {
   if (core.empty()) {  // not a body: every triangle
     for (int k = 0; k < F(); ++k) core.push_back(k);
   }
-  const int nv = static_cast<int>(V.rows());
-  V.col(1).maxCoeff(&markers.head_top);
-  V.col(0).maxCoeff(&markers.left_hand);
-  V.col(0).minCoeff(&markers.right_hand);
-  for (int side = 0; side < 2; ++side) {
-    double low = std::numeric_limits<double>::infinity();
-    for (int v = 0; v < nv; ++v) {
-      if ((V(v, 0) > cx) == (side == 0)) low = std::min(low, V(v, 1));
-    }
-    int best = -1;
-    for (int v = 0; v < nv; ++v) {
-      if ((V(v, 0) > cx) != (side == 0) || V(v, 1) > low + 0.03) continue;
-      if (best < 0 || V(v, 2) > V(best, 2)) best = v;
-    }
-    (side == 0 ? markers.left_foot : markers.right_foot) = best;
-  }
-  markers.pelvis = -1;
-  const double yp = ymin + 0.55 * H;
-  for (int v = 0; v < nv; ++v) {
-    if (std::abs(V(v, 0) - cx) > 0.02 || std::abs(V(v, 1) - yp) > 0.02) continue;
-    if (markers.pelvis < 0 || V(v, 2) > V(markers.pelvis, 2)) markers.pelvis = v;
-  }
+  markers = anchorMarkersOf(V);
 }
 
 // Shape of triangle k from 6 parameters.
