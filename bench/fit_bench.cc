@@ -13,14 +13,6 @@ namespace {
 
 using namespace embody;
 
-const BilinearModel* defaultModel() {
-  static const BilinearModel* model =
-      std::filesystem::exists(defaultModelPath())
-          ? new BilinearModel(BilinearModel::load(defaultModelPath()))
-          : nullptr;
-  return model;
-}
-
 std::vector<FitImage> views(const BilinearModel& model, int count) {
   std::vector<FitImage> images;
   for (int i = 0; i < count; ++i) {
@@ -33,12 +25,13 @@ std::vector<FitImage> views(const BilinearModel& model, int count) {
 }
 
 void BM_FitImages(benchmark::State& state) {
-  if (!defaultModel()) {
+  if (!loadedDefaultModel()) {
     state.SkipWithError("no default model: run scripts/setup.sh");
     return;
   }
-  const std::vector<FitImage> images = views(*defaultModel(), static_cast<int>(state.range(0)));
-  ImageFitter fitter(*defaultModel());
+  const std::vector<FitImage> images =
+      views(*loadedDefaultModel(), static_cast<int>(state.range(0)));
+  ImageFitter fitter(*loadedDefaultModel());
   ImageFitResult result;
   for (auto _ : state) {
     result = fitter.fit(images);

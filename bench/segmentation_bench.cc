@@ -19,21 +19,13 @@ namespace {
 
 using namespace embody;
 
-const BilinearModel* defaultModel() {
-  static const BilinearModel* model =
-      std::filesystem::exists(defaultModelPath())
-          ? new BilinearModel(BilinearModel::load(defaultModelPath()))
-          : nullptr;
-  return model;
-}
-
 struct Scene {
   cv::Mat image, truth, footprint;
 };
 
 const Scene& scene() {
   static const Scene s = [] {
-    const BilinearModel& model = *defaultModel();
+    const BilinearModel& model = *loadedDefaultModel();
     FitSceneOptions options;
     options.yaw_rad = 0.3;
     options.seed = 3;
@@ -87,7 +79,7 @@ const Scene& scene() {
 // the upsampling (0 threshold, 1 GrabCut in a band, 2 local colour); range(3):
 // 1 = the whole image instead of the crop.
 void BM_SegmentPerson(benchmark::State& state) {
-  if (!defaultModel()) {
+  if (!loadedDefaultModel()) {
     state.SkipWithError("no default model: run scripts/setup.sh");
     return;
   }

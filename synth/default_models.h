@@ -5,10 +5,16 @@
 
 #include <filesystem>
 
+#include "model/bilinear_model.h"
+
 namespace embody {
 
 std::filesystem::path defaultDatabasePath();
 std::filesystem::path defaultModelPath();
 std::filesystem::path defaultSeedModelPath();
+
+// The default model, loaded from defaultModelPath() once per process (thread-safe); null
+// when the set-up has not made it. For tests and benchmarks that use it when present.
+const BilinearModel* loadedDefaultModel();
 
 }  // namespace embody

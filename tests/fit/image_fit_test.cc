@@ -13,25 +13,11 @@
 #include "synth/default_models.h"
 #include "synth/fit_scene.h"
 #include "tests/support/data_dirs.h"
+#include "tests/support/default_model.h"
 #include "tests/support/errors.h"
 
 namespace embody {
 namespace {
-
-const BilinearModel* defaultModel() {
-  static const BilinearModel* model = [] {
-    return std::filesystem::exists(defaultModelPath())
-               ? new BilinearModel(BilinearModel::load(defaultModelPath()))
-               : nullptr;
-  }();
-  return model;
-}
-
-#define REQUIRE_DEFAULT_MODEL()                                  \
-  if (!defaultModel()) {                                         \
-    GTEST_SKIP() << "no default model at " << defaultModelPath() \
-                 << ": scripts/setup.sh builds it";              \
-  }
 
 // The scene of the one-view tests: a body turned 0.2 rad from the camera.
 FitScene turnedBody(const BilinearModel& model) {
@@ -49,8 +35,8 @@ Vertices restMesh(const BilinearModel& model, const ShapeCoefficients& x) {
 }
 
 TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
-  REQUIRE_DEFAULT_MODEL();
-  const BilinearModel& model = *defaultModel();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
   const FitScene scene = turnedBody(model);
   ImageFitter fitter(model);
   ImageFitOptions options;
@@ -88,8 +74,8 @@ TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
 // With the person's stature given, the size is no longer the prior's: the fitted stature
 // is the given one and the rest mesh is right without rescaling.
 TEST(ImageFitTest, KnownHeightFixesTheSize) {
-  REQUIRE_DEFAULT_MODEL();
-  const BilinearModel& model = *defaultModel();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
   const FitScene scene = turnedBody(model);
   const double true_height = model.predictMeasurements(scene.x).height_m;
   ImageFitOptions options;
@@ -118,8 +104,8 @@ TEST(ImageFitTest, KnownHeightFixesTheSize) {
 // given, the body that stands on it has the true stature; with the height alone (the
 // tilt estimated from the body) the stature is reported beside it.
 TEST(ImageFitTest, TheFloorFixesTheSize) {
-  REQUIRE_DEFAULT_MODEL();
-  const BilinearModel& model = *defaultModel();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
   FitSceneOptions scene_options;
   scene_options.distance_m = 3.6;
   scene_options.camera_height_m = 1.3;
@@ -165,8 +151,8 @@ TEST(ImageFitTest, TheFloorFixesTheSize) {
 // Without a mask the fit segments the image itself (the markers' fit seeds GrabCut): the
 // segmentation it reports covers the person, and the body fits it.
 TEST(ImageFitTest, SegmentsAnImageWithoutAMask) {
-  REQUIRE_DEFAULT_MODEL();
-  const BilinearModel& model = *defaultModel();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
   FitScene scene = turnedBody(model);
   const cv::Mat truth = scene.image.mask.clone();
   scene.image.mask = cv::Mat();
@@ -191,7 +177,7 @@ TEST(ImageFitTest, SegmentsAnImageWithoutAMask) {
 // A real photo (../shared/data/real/ryota.png, its mask, the anchors placed by hand in
 // tests/fit/data/ryota_markers.json): the fitted body covers the person.
 TEST(ImageFitTest, FitsARealPhoto) {
-  REQUIRE_DEFAULT_MODEL();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
   EMBODY_REQUIRE_SHARED_DATA();
   const std::filesystem::path real = testing::sharedDataDir() / "real";
   const std::filesystem::path fit_file = testing::scratchDir() / "fit.json";
@@ -205,7 +191,7 @@ TEST(ImageFitTest, FitsARealPhoto) {
     std::ofstream(fit_file) << fit.dump();
   }
   const FitInput input = readFitInput(fit_file);
-  ImageFitter fitter(*defaultModel());
+  ImageFitter fitter(*loadedDefaultModel());
   const ImageFitResult result = fitter.fit(input.images);
   std::cout << "ryota: IoU " << result.images[0].iou << ", markers "
             << result.iterations.back().marker_rms_px << " px, " << result.seconds << " s\n";
@@ -214,8 +200,8 @@ TEST(ImageFitTest, FitsARealPhoto) {
 }
 
 TEST(ImageFitTest, BadInputNamesTheImage) {
-  REQUIRE_DEFAULT_MODEL();
-  const BilinearModel& model = *defaultModel();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
   FitSceneOptions scene_options;
   scene_options.seed = 5;
   const FitScene scene = renderFitScene(model, scene_options);

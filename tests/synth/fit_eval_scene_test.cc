@@ -20,6 +20,7 @@
 #include "core/error.h"
 #include "synth/default_models.h"
 #include "synth/makehuman_tracking.h"
+#include "tests/support/default_model.h"
 #include "tests/support/errors.h"
 #include "tests/support/test_data.h"
 
@@ -430,10 +431,8 @@ TEST_F(EvalSceneTest, EveryHairProxyLoadsAndSitsOnTheHead) {
 // The stand-in anchors (ModelMarkers' rule on the unshaped base mesh) against the default
 // model's own (its template is the mean training subject), when the set-up made one.
 TEST_F(EvalSceneTest, AnchorsMatchTheDefaultModelsWhenPresent) {
-  if (!std::filesystem::exists(defaultModelPath())) {
-    GTEST_SKIP() << "no default model at " << defaultModelPath();
-  }
-  const BilinearModel model = BilinearModel::load(defaultModelPath());
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
   if (model.vertexCount() != topology_->vertexCount()) {
     GTEST_SKIP() << "the default model has another topology";
   }

@@ -15,26 +15,12 @@
 #include "synth/fit_scene.h"
 #include "synth/render.h"
 #include "synth/sequence.h"
+#include "tests/support/default_model.h"
 #include "tracker/image_camera.h"
 #include "tracker/model_silhouette.h"
 
 namespace embody {
 namespace {
-
-const BilinearModel* defaultModel() {
-  static const BilinearModel* model = [] {
-    return std::filesystem::exists(defaultModelPath())
-               ? new BilinearModel(BilinearModel::load(defaultModelPath()))
-               : nullptr;
-  }();
-  return model;
-}
-
-#define REQUIRE_DEFAULT_MODEL()                                  \
-  if (!defaultModel()) {                                         \
-    GTEST_SKIP() << "no default model at " << defaultModelPath() \
-                 << ": scripts/setup.sh builds it";              \
-  }
 
 struct DressedScene {
   cv::Mat image, truth;  // the person as rendered, coat included
@@ -105,10 +91,10 @@ DressedScene dressedScene(const BilinearModel& model, double coat_m, uint64_t se
 }
 
 TEST(PersonSegmentationOnRenders, RecoversTheRenderedBodyFromAnOffFit) {
-  REQUIRE_DEFAULT_MODEL();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
   for (uint64_t seed : {3u, 4u}) {
     SCOPED_TRACE(seed);
-    const DressedScene scene = dressedScene(*defaultModel(), 0.0, seed);
+    const DressedScene scene = dressedScene(*loadedDefaultModel(), 0.0, seed);
     PersonSegmenter segmenter;
     cv::Mat mask;
     segmenter.segment(scene.image, scene.footprint, {}, mask);  // warm-up: buffers sized
@@ -125,8 +111,8 @@ TEST(PersonSegmentationOnRenders, RecoversTheRenderedBodyFromAnOffFit) {
 }
 
 TEST(PersonSegmentationOnRenders, RecoversLooseClothesBeyondTheModel) {
-  REQUIRE_DEFAULT_MODEL();
-  const DressedScene scene = dressedScene(*defaultModel(), 0.04, 5);
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const DressedScene scene = dressedScene(*loadedDefaultModel(), 0.04, 5);
   PersonSegmenter segmenter;
   cv::Mat mask;
   segmenter.segment(scene.image, scene.footprint, {}, mask);
