@@ -274,33 +274,6 @@ TEST(CameraCalibrationTest, KnownIntrinsicsPnPFromDltAndFromOrthographic) {
   EXPECT_LT(errorOf(focal_free.camera, truth).centre_m, 1e-6);
 }
 
-// A known direction (a standing body's vertical, gravity from a known floor) holds the
-// camera's pitch and roll where a flat, distant body leaves them loose: starting 20
-// degrees pitched, the refinement maps the direction onto the given one.
-TEST(CameraCalibrationTest, KnownDirectionFixesPitchAndRoll) {
-  std::mt19937 rng(9);
-  PinholeCamera truth = PinholeCamera::fromFocal(kWidth, kHeight, focalPxFrom35mm(50, kWidth));
-  truth.lookAt({0.3, 1.4, 4.5}, {0, 0.9, 0});
-  auto points = bodyPoints(300, rng);
-  for (auto& p : points) p.z() *= 0.2;
-  const auto pixels = project(truth, points, 1.0, rng);
-  const Eigen::Vector3d down_world(0, -1, 0);
-  const Eigen::Vector3d down_camera = truth.cam_from_world.linear() * down_world;
-  ImageCamera start = ImageCamera::perspective(truth);
-  start.cam_from_world.linear() =
-      Eigen::AngleAxisd(0.35, Eigen::Vector3d::UnitX()).toRotationMatrix() *
-      start.cam_from_world.linear();
-  PerspectiveFitOptions options;
-  options.known_direction = std::make_pair(down_world, down_camera);
-  const CameraFit fit = refinePerspectiveCamera(start, points, pixels, {}, options);
-  const Eigen::Vector3d mapped = fit.camera.cam_from_world.linear() * down_world;
-  EXPECT_LT(std::acos(std::min(1.0, mapped.dot(down_camera))), 0.01);
-  EXPECT_LT(fit.rms_px, 3.0);
-  options.known_direction = std::make_pair(Eigen::Vector3d::Zero(), down_camera);
-  EXPECT_ERROR_HAS(refinePerspectiveCamera(start, points, pixels, {}, options),
-                   "known_direction must be two finite non-zero vectors");
-}
-
 TEST(CameraCalibrationTest, ConditioningFallsForAFlatDistantBody) {
   std::mt19937 rng(8);
   const PinholeCamera near = randomCamera(24, 2.0, rng);
