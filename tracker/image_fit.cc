@@ -105,8 +105,6 @@ void ImageFitOptions::Check() const {
   require(silhouette_inside_weight >= 0 && silhouette_inside_weight <= 1,
           "silhouette_inside_weight must be within [0, 1]");
   require(floor_contact_vertices >= 1, "floor_contact_vertices must be >= 1");
-  require(max_start_lean_rad >= 0 && max_start_lean_rad <= M_PI / 2,
-          "max_start_lean_rad must be within [0, pi/2]");
   require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
   require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
   segmentation.Check();
@@ -228,16 +226,8 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
   for (const Eigen::Vector2d& p : pixels) extent.extend(p);
   const double extent_px = std::max(1.0, extent.sizes().maxCoeff());
   const CameraFit best = fitOrthographicCamera(points_3d, pixels, weights, size.width, size.height);
-  // A nearly planar marker set barely fixes how far the body leans towards or away from
-  // the camera: the markers' own rotation is a candidate only when its lean (the body's
-  // up axis out of the image plane) is one a photo of a standing person shows.
-  std::vector<ImageCamera> candidates;
-  auto plausibleLean = [&](const ImageCamera& camera) {
-    const double out_of_plane = (camera.cam_from_world.linear() * Eigen::Vector3d::UnitY()).z();
-    return std::abs(out_of_plane) <= std::sin(o.max_start_lean_rad);
-  };
-  if (plausibleLean(best.camera)) candidates.push_back(best.camera);
-  if (best.ambiguous && plausibleLean(best.mirror_camera)) candidates.push_back(best.mirror_camera);
+  std::vector<ImageCamera> candidates{best.camera};
+  if (best.ambiguous) candidates.push_back(best.mirror_camera);
   const Eigen::Matrix3d facing = Eigen::Vector3d(1, -1, -1).asDiagonal();  // body +z to camera
   for (double turn_deg : {0.0, 180.0}) {
     for (double yaw_deg : {0.0, -20.0, 20.0, -40.0, 40.0}) {

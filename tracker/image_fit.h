@@ -46,10 +46,6 @@ struct ImageFitOptions {
   // Iterations under the orthographic camera before the first perspective one (0: the
   // perspective camera from the start; max_iterations or more: orthographic only).
   int orthographic_iterations = 2;
-  // The orthographic start: the markers' own rotation is tried only when the body leans
-  // at most this much towards or away from the camera (radians; the fixed frontal and
-  // back candidates are upright).
-  double max_start_lean_rad = 25.0 * M_PI / 180.0;
   double start_focal_35mm = 50.0;  // the first perspective camera's lens (35 mm equivalent)
   CameraMethod camera_method = CameraMethod::kRefine;
   // Converged when no image's body changes shape or pose by more than this between
