@@ -125,6 +125,9 @@ Command addFitCommand(CLI::App& app) {
   sub->add_option("--orthographic-iterations", args->options.orthographic_iterations,
                   "Iterations before the perspective camera")
       ->capture_default_str();
+  sub->add_option("--silhouette-inside-weight", args->options.silhouette_inside_weight,
+                  "Weight of silhouette pairs where the body lies inside the silhouette (clothes)")
+      ->capture_default_str();
   sub->add_flag("--orthographic", args->orthographic, "Keep the orthographic camera throughout");
   sub->add_flag("--markers-only", args->markers_only, "Leave the silhouette out (markers alone)");
   sub->add_flag("--quiet", args->quiet, "No progress on the terminal");
@@ -199,7 +202,7 @@ Command addFitCommand(CLI::App& app) {
                     {"roll_deg", *fitted.floor->roll_rad * 180.0 / M_PI},
                     {"orientation",
                      result.scale == ScaleReference::kFloor ? "given" : "estimated from the body"},
-                    {"last_scale_step", fitted.floor_scale}};
+                    {"floor_gap_m", fitted.floor_gap_m}};
               }
               for (const FittedMarker& m : fitted.markers) {
                 image["markers"][std::string(markerName(m.marker))] = {

@@ -406,12 +406,48 @@ struct PerspectiveModel {
   // (square pixels only; prior_scale 0: none).
   double prior_fx = 1, prior_scale = 0;
 
-  int priorCount() const { return free_focal && square && prior_scale > 0 ? 1 : 0; }
-  void prior(int, Eigen::Vector2d& r, PointJacobian* J) const {
-    r << prior_scale * std::log(fx / prior_fx), 0;
+  // A known direction: direction_scale * (R world_direction - camera_direction), its
+  // three components in two residuals (the second's second entry 0).
+  Eigen::Vector3d world_direction = Eigen::Vector3d::Zero(),
+                  camera_direction = Eigen::Vector3d::Zero();
+  double direction_scale = 0;
+  // A known height: height_scale * (up . (c - floor_point) - height), c = -R^T t the
+  // camera centre.
+  Eigen::Vector3d height_up = Eigen::Vector3d::Zero(), floor_point = Eigen::Vector3d::Zero();
+  double height_m = 0, height_scale = 0;
+
+  bool focalPrior() const { return free_focal && square && prior_scale > 0; }
+  int priorCount() const {
+    return (focalPrior() ? 1 : 0) + (direction_scale > 0 ? 2 : 0) + (height_scale > 0 ? 1 : 0);
+  }
+  void prior(int k, Eigen::Vector2d& r, PointJacobian* J) const {
+    if (J != nullptr) J->setZero();
+    if (focalPrior() && k-- == 0) {
+      r << prior_scale * std::log(fx / prior_fx), 0;
+      if (J != nullptr) J->col(6) << prior_scale, 0;  // the log-focal parameter
+      return;
+    }
+    if (direction_scale > 0 && k < 2) {
+      const Eigen::Vector3d rd = R * world_direction;
+      const Eigen::Vector3d e = direction_scale * (rd - camera_direction);
+      // d(R d)/d(delta) for R <- exp(delta) R: -[R d]x.
+      const Eigen::Matrix3d D = -direction_scale * skew(rd);
+      if (k == 0) {
+        r << e(0), e(1);
+        if (J != nullptr) J->block<2, 3>(0, 0) = D.topRows<2>();
+      } else {
+        r << e(2), 0;
+        if (J != nullptr) J->block<1, 3>(0, 0) = D.row(2);
+      }
+      return;
+    }
+    // The height: c = -R^T t; for R <- exp(delta) R, dc/d(delta) = -R^T [t]x, dc/dt = -R^T.
+    const Eigen::Vector3d c = -R.transpose() * t;
+    r << height_scale * (height_up.dot(c - floor_point) - height_m), 0;
     if (J != nullptr) {
-      J->setZero();
-      J->col(6) << prior_scale, 0;  // the log-focal parameter
+      const Eigen::RowVector3d u = height_scale * height_up.transpose() * R.transpose();
+      J->block<1, 3>(0, 0) = -u * skew(t);
+      J->block<1, 3>(0, 3) = -u;
     }
   }
 
@@ -519,6 +555,24 @@ CameraFit refine(const ImageCamera& initial, const Data& data,
     model.prior_fx = options.focal_prior_35mm / 36.0 * initial.width;
     model.prior_scale =
         std::sqrt(total) * options.focal_prior_noise_px / options.focal_prior_log_sd;
+  }
+  if (options.known_direction) {
+    double total = 0;
+    for (int i = 0; i < data.size(); ++i) total += data.weight(i);
+    model.world_direction = options.known_direction->first.normalized();
+    model.camera_direction = options.known_direction->second.normalized();
+    // Pixels per radian of the direction's error, as if each correspondence saw it.
+    model.direction_scale =
+        std::sqrt(total) * options.focal_prior_noise_px / options.direction_noise_rad;
+  }
+  if (options.known_height) {
+    double total = 0;
+    for (int i = 0; i < data.size(); ++i) total += data.weight(i);
+    model.height_up = options.known_height->up_in_world.normalized();
+    model.floor_point = options.known_height->floor_point;
+    model.height_m = options.known_height->height_m;
+    // Pixels per metre of the height's error, as if each correspondence saw it.
+    model.height_scale = std::sqrt(total) * options.focal_prior_noise_px / options.height_noise_m;
   }
   model.skew_px = K(0, 1);
   model.cx = K(0, 2);
@@ -691,6 +745,19 @@ void PerspectiveFitOptions::Check() const {
   if (!(focal_prior_35mm >= 0) || !std::isfinite(focal_prior_35mm))
     throw Error("PerspectiveFitOptions::focal_prior_35mm must be >= 0 (" + str(focal_prior_35mm) +
                 ")");
+  if (known_direction &&
+      (!known_direction->first.allFinite() || !known_direction->second.allFinite() ||
+       !(known_direction->first.norm() > 0) || !(known_direction->second.norm() > 0)))
+    throw Error("PerspectiveFitOptions::known_direction must be two finite non-zero vectors");
+  if (known_height &&
+      (!known_height->up_in_world.allFinite() || !(known_height->up_in_world.norm() > 0) ||
+       !known_height->floor_point.allFinite() || !std::isfinite(known_height->height_m)))
+    throw Error(
+        "PerspectiveFitOptions::known_height must have a finite non-zero up, a finite "
+        "floor point and a finite height");
+  if (!(height_noise_m > 0)) throw Error("PerspectiveFitOptions::height_noise_m must be > 0");
+  if (!(direction_noise_rad > 0))
+    throw Error("PerspectiveFitOptions::direction_noise_rad must be > 0");
   if (!(focal_prior_log_sd > 0) || !(focal_prior_noise_px > 0))
     throw Error("PerspectiveFitOptions::focal_prior_log_sd and focal_prior_noise_px must be > 0");
 }

@@ -108,6 +108,24 @@ struct PerspectiveFitOptions {
   // against its distance the data barely fix the focal length and it would run off
   // (towards the orthographic limit); the prior holds it to a plausible lens.
   double focal_prior_35mm = 0;
+  // A known direction: the camera must map `world_direction` (unit, world) to
+  // `camera_direction` (unit, camera frame), e.g. a standing body's head-to-feet line to
+  // gravity from a known floor. Weighted like the data at direction_noise_rad per
+  // correspondence: it fixes the camera's pitch and roll against the body, which the
+  // data barely do when the body's depth is small against its distance.
+  std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> known_direction;
+  double direction_noise_rad = 0.005;
+  // A known height: the camera centre c lies height_m above floor_point along
+  // up_in_world (up . (c - floor_point) = height_m), e.g. a camera of known height over
+  // the floor the body's feet stand on. Weighted like the data at height_noise_m per
+  // correspondence.
+  struct KnownHeight {
+    Eigen::Vector3d up_in_world = Eigen::Vector3d::UnitY();
+    Eigen::Vector3d floor_point = Eigen::Vector3d::Zero();
+    double height_m = 0;
+  };
+  std::optional<KnownHeight> known_height;
+  double height_noise_m = 0.002;
   double focal_prior_log_sd = 0.5;
   double focal_prior_noise_px = 2.0;
   // The DLT is rejected as degenerate when the second smallest singular value of its

@@ -37,6 +37,9 @@ struct ImageState {
   Vertices deformed;
   Vertices body, body_previous;  // the posed body in its own frame (no global motion)
   bool matched = false;          // pairs, markers and IoU are of the current body and camera
+  // kFloor, kCameraHeight, perspective: the world's up (unit); kFloor: gravity's up in
+  // camera coordinates too, which the cameras keep.
+  std::optional<Eigen::Vector3d> up_in_world, up_in_camera;
 };
 
 }  // namespace
@@ -105,6 +108,7 @@ void ImageFitOptions::Check() const {
   require(silhouette_inside_weight >= 0 && silhouette_inside_weight <= 1,
           "silhouette_inside_weight must be within [0, 1]");
   require(floor_contact_vertices >= 1, "floor_contact_vertices must be >= 1");
+  require(max_lean_deg >= 0 && max_lean_deg <= 90, "max_lean_deg must be within [0, 90]");
   require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
   require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
   segmentation.Check();
@@ -166,11 +170,17 @@ struct ImageFitter::Impl {
   void startOrthographic(ImageState& s, const ImageFitOptions& o);
   void addConstraints(ImageState& s, const ImageFitOptions& o);
   void updateCamera(ImageState& s, bool to_perspective, const ImageFitOptions& o);
-  // kFloor, kCameraHeight: scales the deformed body about the camera centre so that its
-  // lowest points stand on the floor.
-  void standOnFloor(ImageState& s, const ImageFitOptions& o);
-  std::vector<double> heights;                  // scratch: the vertices' distances below the camera
-  BodyPoint head_top, left_ankle, right_ankle;  // kCameraHeight's vertical
+  // The mean of the `count` vertices of `mesh` lowest along `up`.
+  Eigen::Vector3d lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up, int count);
+  std::vector<std::pair<double, int>> order;  // scratch: the vertices' heights
+  // kFloor, kCameraHeight, at the first perspective camera: the world's up (kFloor:
+  // gravity's, the body turned upright in it; kCameraHeight: the body's).
+  void standUpright(ImageState& s, const ImageFitOptions& o);
+  // Turns `mesh` about its centroid so that it leans from the world's up by at most
+  // max_lean_rad.
+  void limitLean(ImageState& s, Vertices& mesh, double max_lean_rad);
+  Eigen::Vector3d bodyUp(const Vertices& mesh) const;  // unit, from the ankles to the head
+  BodyPoint head_top, left_ankle, right_ankle;         // kCameraHeight's vertical
   // The current body under the current camera: its footprint, ICP pairs, where it puts
   // the markers, and the IoU. Run once after each change of the body or the camera.
   void match(ImageState& s, const ImageFitOptions& o);
@@ -314,6 +324,18 @@ void ImageFitter::Impl::updateCamera(ImageState& s, bool to_perspective, const I
   }
   PerspectiveFitOptions options = o.perspective;
   if (s.input->K) options.known_K = *s.input->K;
+  if (s.up_in_world) {
+    // The feet stand on the floor, the camera its height above it (along the world's up):
+    // with the image's rays that fixes the body's size. kFloor: the camera also keeps
+    // gravity (its pitch and roll against the world's up), so that the body's lean in
+    // depth, which a body far away barely shows, stays the body's.
+    PerspectiveFitOptions::KnownHeight height;
+    height.up_in_world = *s.up_in_world;
+    height.floor_point = lowestPoint(s.out.mesh, *s.up_in_world, o.floor_contact_vertices);
+    height.height_m = s.input->floor->camera_height_m;
+    options.known_height = height;
+    if (s.up_in_camera) options.known_direction = std::make_pair(*s.up_in_world, *s.up_in_camera);
+  }
   ImageCamera start = s.out.camera;
   if (!start.isPerspective()) {
     if (!to_perspective) return;  // orthographic iterations keep the starting camera
@@ -333,43 +355,68 @@ void ImageFitter::Impl::updateCamera(ImageState& s, bool to_perspective, const I
   if (!done) fit = refinePerspectiveCamera(start, points_3d, pixels, weights, options);
   s.out.camera = fit.camera;
   s.out.camera_rms_px = fit.rms_px;
+  if (options.known_height) {
+    FloorInCamera used = *s.input->floor;
+    const Eigen::Vector3d down = -(s.out.camera.cam_from_world.linear() * *s.up_in_world);
+    if (o.scale == ScaleReference::kCameraHeight) {
+      used.tilt_rad = std::asin(std::clamp(down.z(), -1.0, 1.0));
+      used.roll_rad = std::atan2(down.x(), down.y());
+    }
+    s.out.floor = used;
+    const Eigen::Vector3d centre = s.out.camera.cam_from_world.inverse().translation();
+    s.out.floor_gap_m =
+        options.known_height->up_in_world.dot(centre - options.known_height->floor_point) -
+        used.camera_height_m;
+  }
 }
 
-void ImageFitter::Impl::standOnFloor(ImageState& s, const ImageFitOptions& o) {
-  const FloorInCamera& given = *s.input->floor;
-  const Eigen::Isometry3d& cam_from_world = s.out.camera.cam_from_world;
-  Eigen::Vector3d down;
-  FloorInCamera used = given;
-  if (o.scale == ScaleReference::kFloor) {
-    down = given.downInCamera();
-  } else {
-    // A standing person's feet are below their head: gravity is taken along the line from
-    // the head's top to the ankles' midpoint (the feet's anchors without a keypoint
-    // regressor) of the synthesised body.
-    const Eigen::Vector3d head = head_top.evaluate(s.out.mesh);
-    const Eigen::Vector3d feet =
-        0.5 * (left_ankle.evaluate(s.out.mesh) + right_ankle.evaluate(s.out.mesh));
-    down = (cam_from_world.linear() * (feet - head)).normalized();
-    used.tilt_rad = std::asin(std::clamp(down.z(), -1.0, 1.0));
-    used.roll_rad = std::atan2(down.x(), down.y());
+void ImageFitter::Impl::standUpright(ImageState& s, const ImageFitOptions& o) {
+  if (o.scale == ScaleReference::kCameraHeight) {
+    s.up_in_world = bodyUp(s.out.mesh);  // a standing person's
+    return;
   }
-  const int n = static_cast<int>(s.deformed.rows());
-  heights.resize(n);
-  for (int v = 0; v < n; ++v) {
-    heights[v] = down.dot(cam_from_world * s.deformed.row(v).transpose());
-  }
-  const int k = std::min(o.floor_contact_vertices, n);
-  std::nth_element(heights.begin(), heights.begin() + (k - 1), heights.end(), std::greater<>());
-  double lowest = 0;
-  for (int i = 0; i < k; ++i) lowest += heights[i];
-  lowest /= k;
-  // A body whose lowest points are not below the camera cannot stand on this floor; a
-  // step is bounded so that a poor early body cannot throw the scale far off.
-  const double step = lowest > 1e-3 ? std::clamp(given.camera_height_m / lowest, 0.8, 1.25) : 1.0;
-  const Eigen::RowVector3d centre = cam_from_world.inverse().translation().transpose();
-  s.deformed = ((s.deformed.rowwise() - centre) * step).rowwise() + centre;
-  s.out.floor = used;
-  s.out.floor_scale = step;
+  // The orthographic camera leaves the body's lean in depth free: the world's up is
+  // gravity's under that camera, and the body is turned upright in it about its centroid.
+  s.up_in_camera = -s.input->floor->downInCamera().normalized();
+  s.up_in_world = s.out.camera.cam_from_world.linear().transpose() * *s.up_in_camera;
+  const Eigen::Matrix3d Q =
+      Eigen::Quaterniond::FromTwoVectors(bodyUp(s.out.mesh), *s.up_in_world).toRotationMatrix();
+  const Eigen::Vector3d centre = s.out.mesh.colwise().mean().transpose();
+  const Eigen::Isometry3d turn =
+      Eigen::Translation3d(centre) * Eigen::Isometry3d(Q) * Eigen::Translation3d(-centre);
+  s.out.world_from_body = turn * s.out.world_from_body;
+  s.out.mesh =
+      ((s.out.mesh.rowwise() - centre.transpose()) * Q.transpose()).rowwise() + centre.transpose();
+}
+
+Eigen::Vector3d ImageFitter::Impl::bodyUp(const Vertices& mesh) const {
+  const Eigen::Vector3d head = head_top.evaluate(mesh);
+  const Eigen::Vector3d feet = 0.5 * (left_ankle.evaluate(mesh) + right_ankle.evaluate(mesh));
+  return (head - feet).normalized();
+}
+
+void ImageFitter::Impl::limitLean(ImageState& s, Vertices& mesh, double max_lean_rad) {
+  const Eigen::Vector3d up = bodyUp(mesh);
+  const double lean = std::acos(std::clamp(up.dot(*s.up_in_world), -1.0, 1.0));
+  if (!(lean > max_lean_rad)) return;
+  const Eigen::Vector3d axis = up.cross(*s.up_in_world);
+  if (!(axis.norm() > 1e-12)) return;
+  const Eigen::Matrix3d Q =
+      Eigen::AngleAxisd(lean - max_lean_rad, axis.normalized()).toRotationMatrix();
+  const Eigen::RowVector3d centre = mesh.colwise().mean();
+  mesh = ((mesh.rowwise() - centre) * Q.transpose()).rowwise() + centre;
+}
+
+Eigen::Vector3d ImageFitter::Impl::lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up,
+                                               int count) {
+  const int n = static_cast<int>(mesh.rows());
+  order.resize(n);
+  for (int v = 0; v < n; ++v) order[v] = {up.dot(mesh.row(v).transpose()), v};
+  const int k = std::clamp(count, 1, n);
+  std::nth_element(order.begin(), order.begin() + (k - 1), order.end());
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  for (int i = 0; i < k; ++i) point += mesh.row(order[i].second).transpose();
+  return point / k;
 }
 
 void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
@@ -503,6 +550,7 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
     for (ImageState& s : states) {
       if (!s.matched) m.match(s, options);
       if (perspective_now && !s.out.camera.isPerspective()) {
+        if (on_floor) m.standUpright(s, options);
         m.updateCamera(s, true, options);
         m.match(s, options);
       }
@@ -513,7 +561,7 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
       if (!s.deformed.allFinite()) {
         throw Error(s.name + ": the fit diverged (the deformed body is not finite)");
       }
-      if (on_floor && s.out.camera.isPerspective()) m.standOnFloor(s, options);
+      if (s.up_in_world) m.limitLean(s, s.deformed, options.max_lean_deg * M_PI / 180.0);
       model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
     }
     // Step 3's shape: one x for every image.
@@ -522,14 +570,6 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
       model.addShapeEvidence(s.deformed, s.out.y, result.x, m.workspace, m.evidence);
     }
     if (options.scale == ScaleReference::kPersonHeight) m.holdHeight(options.person_height_m);
-    if (on_floor && states[0].out.camera.isPerspective()) {
-      // The shape's stature follows the scale the floor asks for (the bodies were scaled
-      // about their cameras: their images are as they were), geometric mean over images.
-      double log_step = 0;
-      for (const ImageState& s : states) log_step += std::log(s.out.floor_scale);
-      m.holdHeight(std::exp(log_step / states.size()) *
-                   model.predictMeasurements(result.x).height_m);
-    }
     result.x = model.solveShape(m.evidence, options.shape_prior_weight);
     if (!result.x.x.allFinite())
       throw Error("ImageFitter::fit: the fit diverged (the shape is not finite)");

@@ -71,14 +71,19 @@ struct ImageFitOptions {
   // The body's lowest points (kFloor, kCameraHeight): the mean of this many vertices
   // lowest along gravity is what stands on the floor.
   int floor_contact_vertices = 12;
+  // kFloor, kCameraHeight: a standing person. From the first perspective iteration on,
+  // the world's up is gravity's (kFloor, the body turned upright in it; the cameras keep
+  // their pitch and roll against it) or the body's then (kCameraHeight), and the body
+  // leans from it by at most this much (head to ankles).
+  double max_lean_deg = 10.0;
   // The scale reference (tracker/fit_input.h). kPersonHeight: the shape's regressed
   // stature is held at person_height_m. kFloor: each image's floor (FitImage::floor, with
-  // tilt and roll) is where the body's lowest points stand: in each perspective iteration
-  // the deformed body is scaled about the camera centre (which leaves its image as it
-  // is) until they lie on it, so the shape grows or shrinks to the size the floor fixes.
-  // kCameraHeight: the same with the floor's orientation estimated from the body (its up
-  // axis taken as vertical: a standing person), only the camera's height given.
-  // kFloor and kCameraHeight need perspective iterations.
+  // tilt and roll) is where the body's lowest points stand: every perspective camera is
+  // fitted with its centre at the floor's camera height above them and with gravity's
+  // direction, so the image's rays (the head's, the feet's) fix the body's size, as in
+  // single-view metrology, nearly whatever the focal length. kCameraHeight: the same
+  // with the world's up taken from the body (a standing person) at the first perspective
+  // iteration, only the camera's height given. Both need perspective iterations.
   ScaleReference scale = ScaleReference::kNone;
   double person_height_m = 0;  // metres, for kPersonHeight
   // The shape prior (BilinearModel::solveShape): 0 none.
@@ -123,9 +128,10 @@ struct FittedImage {
   double iou = 0;                       // model vs image mask (valid region only), 0 without a mask
   double camera_rms_px = 0;             // the last camera fit's reprojection error
   // kFloor, kCameraHeight: the floor used (kCameraHeight: its tilt and roll as estimated
-  // from the body) and the last scale step (1 when the body stands on it).
+  // from the body), and how far the camera's height above the body's lowest points is
+  // from the floor's (m; 0 when the body stands on it).
   std::optional<FloorInCamera> floor;
-  double floor_scale = 1.0;
+  double floor_gap_m = 0;
   cv::Mat segmentation;  // the automatic segmentation's mask (CV_8UC1), for an image without one
 };
 

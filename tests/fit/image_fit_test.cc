@@ -122,7 +122,7 @@ TEST(ImageFitTest, TheFloorFixesTheSize) {
   ASSERT_TRUE(on_floor.measurements);
   EXPECT_EQ(on_floor.scale, ScaleReference::kFloor);
   ASSERT_TRUE(on_floor.images[0].floor);
-  EXPECT_NEAR(on_floor.images[0].floor_scale, 1.0, 0.01);  // it stands on the floor at the end
+  EXPECT_NEAR(on_floor.images[0].floor_gap_m, 0.0, 0.01);  // it stands on the floor at the end
   std::cout << "floor: height " << on_floor.measurements->height_m << " m (truth " << true_height
             << ")\n";
   // The focal length is weakly determined at this distance and the stature follows it

@@ -274,6 +274,72 @@ TEST(CameraCalibrationTest, KnownIntrinsicsPnPFromDltAndFromOrthographic) {
   EXPECT_LT(errorOf(focal_free.camera, truth).centre_m, 1e-6);
 }
 
+// A known direction (a standing body's vertical, gravity from a known floor) holds the
+// camera's pitch and roll where a flat, distant body leaves them loose: starting 20
+// degrees pitched, the refinement maps the direction onto the given one.
+TEST(CameraCalibrationTest, KnownDirectionFixesPitchAndRoll) {
+  std::mt19937 rng(9);
+  PinholeCamera truth = PinholeCamera::fromFocal(kWidth, kHeight, focalPxFrom35mm(50, kWidth));
+  truth.lookAt({0.3, 1.4, 4.5}, {0, 0.9, 0});
+  auto points = bodyPoints(300, rng);
+  for (auto& p : points) p.z() *= 0.2;
+  const auto pixels = project(truth, points, 1.0, rng);
+  const Eigen::Vector3d down_world(0, -1, 0);
+  const Eigen::Vector3d down_camera = truth.cam_from_world.linear() * down_world;
+  ImageCamera start = ImageCamera::perspective(truth);
+  start.cam_from_world.linear() =
+      Eigen::AngleAxisd(0.35, Eigen::Vector3d::UnitX()).toRotationMatrix() *
+      start.cam_from_world.linear();
+  PerspectiveFitOptions options;
+  options.known_direction = std::make_pair(down_world, down_camera);
+  const CameraFit fit = refinePerspectiveCamera(start, points, pixels, {}, options);
+  const Eigen::Vector3d mapped = fit.camera.cam_from_world.linear() * down_world;
+  EXPECT_LT(std::acos(std::min(1.0, mapped.dot(down_camera))), 0.01);
+  EXPECT_LT(fit.rms_px, 3.0);
+  options.known_direction = std::make_pair(Eigen::Vector3d::Zero(), down_camera);
+  EXPECT_ERROR_HAS(refinePerspectiveCamera(start, points, pixels, {}, options),
+                   "known_direction must be two finite non-zero vectors");
+}
+
+// A known camera height above a floor point (the feet): a body of small depth far away
+// leaves focal length and distance trading against each other along the view; a mounted
+// camera looking down moves up or down along it, so with the height given and the start
+// 30 % too far, the refinement puts the camera back near where it was, its focal length
+// closer than without the height.
+TEST(CameraCalibrationTest, KnownHeightFixesTheDistance) {
+  std::mt19937 rng(10);
+  PinholeCamera truth = PinholeCamera::fromFocal(kWidth, kHeight, focalPxFrom35mm(50, kWidth));
+  truth.lookAt({0.3, 2.2, 4.5}, {0, 0.9, 0});
+  auto points = bodyPoints(300, rng);
+  for (auto& p : points) p.z() *= 0.05;  // 2 cm deep: the data barely fix the distance
+  const auto pixels = project(truth, points, 1.0, rng);
+  const Eigen::Vector3d up(0, 1, 0);
+  const Eigen::Vector3d floor_point(0, 0, 0);
+  const double height = up.dot(truth.center_in_world() - floor_point);
+  ImageCamera start = ImageCamera::perspective(truth);
+  const Eigen::Vector3d far_centre = 1.3 * truth.center_in_world();
+  start.cam_from_world.translation() = -(start.cam_from_world.linear() * far_centre);
+  start.K(0, 0) = start.K(1, 1) = 1.3 * truth.K(0, 0);
+  PerspectiveFitOptions options;
+  options.known_height = PerspectiveFitOptions::KnownHeight{up, floor_point, height};
+  const CameraFit fit = refinePerspectiveCamera(start, points, pixels, {}, options);
+  const Eigen::Vector3d centre = fit.camera.cam_from_world.inverse().translation();
+  EXPECT_NEAR(up.dot(centre - floor_point), height, 0.01);
+  const CameraFit loose = refinePerspectiveCamera(start, points, pixels, {});
+  std::cout << "centre error " << errorOf(fit.camera, truth).centre_m << " m (without the height "
+            << errorOf(loose.camera, truth).centre_m << " m), focal error "
+            << errorOf(fit.camera, truth).focal_relative << " ("
+            << errorOf(loose.camera, truth).focal_relative << ")\n";
+  EXPECT_LT(errorOf(fit.camera, truth).centre_m, 0.1);
+  EXPECT_LT(errorOf(fit.camera, truth).focal_relative, 0.02);
+  EXPECT_LT(errorOf(fit.camera, truth).focal_relative,
+            0.6 * errorOf(loose.camera, truth).focal_relative);
+  EXPECT_LT(fit.rms_px, 3.0);
+  options.known_height->height_m = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_ERROR_HAS(refinePerspectiveCamera(start, points, pixels, {}, options),
+                   "known_height must have");
+}
+
 TEST(CameraCalibrationTest, ConditioningFallsForAFlatDistantBody) {
   std::mt19937 rng(8);
   const PinholeCamera near = randomCamera(24, 2.0, rng);
