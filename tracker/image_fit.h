@@ -66,7 +66,10 @@ struct ImageFitOptions {
   double silhouette_weight = 1.0;
   // Clothes only ever make a silhouette larger than the body: a silhouette pair where the
   // body lies inside the image silhouette weighs this much of one where it pokes out
-  // (1: the paper's symmetric fit).
+  // (1: the paper's symmetric fit). On dressed subjects 0 does better (docs/image-fit.md:
+  // the symmetric fit grows the body into the clothes and, to keep its markers, leans it
+  // back in depth); on a tight silhouette it leaves the body thin (the real photo's IoU
+  // 0.82 against 0.91), so the default stays the paper's.
   double silhouette_inside_weight = 1.0;
   // The body's lowest points (kFloor, kCameraHeight): the mean of this many vertices
   // lowest along gravity is what stands on the floor.
