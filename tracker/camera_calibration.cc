@@ -546,32 +546,27 @@ CameraFit refine(const ImageCamera& initial, const Data& data,
   }
   model.fx = K(0, 0);
   model.fy = K(1, 1);
+  // Each prior is as strong as the data's total weight at focal_prior_noise_px per point
+  // times its squared error in units of its s.d.
+  double total = 0;
+  for (int i = 0; i < data.size(); ++i) total += data.weight(i);
   if (options.focal_prior_35mm > 0) {
-    // As strong as the data's total weight at focal_prior_noise_px per point, times
     // ((log f - log f0) / sd)^2: a nudge where the data determine the focal length, a
     // bound where they do not (the body's depth small against its distance).
-    double total = 0;
-    for (int i = 0; i < data.size(); ++i) total += data.weight(i);
     model.prior_fx = options.focal_prior_35mm / 36.0 * initial.width;
     model.prior_scale =
         std::sqrt(total) * options.focal_prior_noise_px / options.focal_prior_log_sd;
   }
   if (options.known_direction) {
-    double total = 0;
-    for (int i = 0; i < data.size(); ++i) total += data.weight(i);
     model.world_direction = options.known_direction->first.normalized();
     model.camera_direction = options.known_direction->second.normalized();
-    // Pixels per radian of the direction's error, as if each correspondence saw it.
     model.direction_scale =
         std::sqrt(total) * options.focal_prior_noise_px / options.direction_noise_rad;
   }
   if (options.known_height) {
-    double total = 0;
-    for (int i = 0; i < data.size(); ++i) total += data.weight(i);
     model.height_up = options.known_height->up_in_world.normalized();
     model.floor_point = options.known_height->floor_point;
     model.height_m = options.known_height->height_m;
-    // Pixels per metre of the height's error, as if each correspondence saw it.
     model.height_scale = std::sqrt(total) * options.focal_prior_noise_px / options.height_noise_m;
   }
   model.skew_px = K(0, 1);

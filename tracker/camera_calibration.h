@@ -108,6 +108,8 @@ struct PerspectiveFitOptions {
   // against its distance the data barely fix the focal length and it would run off
   // (towards the orthographic limit); the prior holds it to a plausible lens.
   double focal_prior_35mm = 0;
+  double focal_prior_log_sd = 0.5;
+  double focal_prior_noise_px = 2.0;
   // A known direction: the camera must map `world_direction` (unit, world) to
   // `camera_direction` (unit, camera frame), e.g. a standing body's head-to-feet line to
   // gravity from a known floor. Weighted like the data at direction_noise_rad per
@@ -126,8 +128,6 @@ struct PerspectiveFitOptions {
   };
   std::optional<KnownHeight> known_height;
   double height_noise_m = 0.002;
-  double focal_prior_log_sd = 0.5;
-  double focal_prior_noise_px = 2.0;
   // The DLT is rejected as degenerate when the second smallest singular value of its
   // (normalised) design matrix is below this fraction of the largest: the solution is
   // then not unique (coplanar or collinear points, too few distinct points).
