@@ -19,6 +19,13 @@ double secondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
+// Turns `mesh` by Q about its centroid; returns that motion.
+Eigen::Isometry3d turnAboutCentroid(Vertices& mesh, const Eigen::Matrix3d& Q) {
+  const Eigen::Vector3d centre = mesh.colwise().mean().transpose();
+  mesh = ((mesh.rowwise() - centre.transpose()) * Q.transpose()).rowwise() + centre.transpose();
+  return Eigen::Translation3d(centre) * Eigen::Isometry3d(Q) * Eigen::Translation3d(-centre);
+}
+
 double meanDisplacement(const Vertices& a, const Vertices& b) {
   return a.rows() ? (a - b).rowwise().norm().mean() : 0.0;
 }
@@ -37,9 +44,8 @@ struct ImageState {
   Vertices deformed;
   Vertices body, body_previous;  // the posed body in its own frame (no global motion)
   bool matched = false;          // pairs, markers and IoU are of the current body and camera
-  // kFloor, kCameraHeight, perspective: the world's up (unit); kFloor: gravity's up in
-  // camera coordinates too, which the cameras keep.
-  std::optional<Eigen::Vector3d> up_in_world, up_in_camera;
+  // kFloor, kCameraHeight, perspective: the world's up (unit; kFloor: gravity's).
+  std::optional<Eigen::Vector3d> up_in_world;
 };
 
 }  // namespace
@@ -180,7 +186,7 @@ struct ImageFitter::Impl {
   // max_lean_rad.
   void limitLean(ImageState& s, Vertices& mesh, double max_lean_rad);
   Eigen::Vector3d bodyUp(const Vertices& mesh) const;  // unit, from the ankles to the head
-  BodyPoint head_top, left_ankle, right_ankle;         // kCameraHeight's vertical
+  BodyPoint head_top, left_ankle, right_ankle;         // bodyUp's points
   // The current body under the current camera: its footprint, ICP pairs, where it puts
   // the markers, and the IoU. Run once after each change of the body or the camera.
   void match(ImageState& s, const ImageFitOptions& o);
@@ -334,7 +340,10 @@ void ImageFitter::Impl::updateCamera(ImageState& s, bool to_perspective, const I
     height.floor_point = lowestPoint(s.out.mesh, *s.up_in_world, o.floor_contact_vertices);
     height.height_m = s.input->floor->camera_height_m;
     options.known_height = height;
-    if (s.up_in_camera) options.known_direction = std::make_pair(*s.up_in_world, *s.up_in_camera);
+    if (o.scale == ScaleReference::kFloor) {
+      options.known_direction =
+          std::make_pair(*s.up_in_world, Eigen::Vector3d(-s.input->floor->downInCamera()));
+    }
   }
   ImageCamera start = s.out.camera;
   if (!start.isPerspective()) {
@@ -377,16 +386,12 @@ void ImageFitter::Impl::standUpright(ImageState& s, const ImageFitOptions& o) {
   }
   // The orthographic camera leaves the body's lean in depth free: the world's up is
   // gravity's under that camera, and the body is turned upright in it about its centroid.
-  s.up_in_camera = -s.input->floor->downInCamera().normalized();
-  s.up_in_world = s.out.camera.cam_from_world.linear().transpose() * *s.up_in_camera;
+  s.up_in_world =
+      (s.out.camera.cam_from_world.linear().transpose() * -s.input->floor->downInCamera())
+          .normalized();
   const Eigen::Matrix3d Q =
       Eigen::Quaterniond::FromTwoVectors(bodyUp(s.out.mesh), *s.up_in_world).toRotationMatrix();
-  const Eigen::Vector3d centre = s.out.mesh.colwise().mean().transpose();
-  const Eigen::Isometry3d turn =
-      Eigen::Translation3d(centre) * Eigen::Isometry3d(Q) * Eigen::Translation3d(-centre);
-  s.out.world_from_body = turn * s.out.world_from_body;
-  s.out.mesh =
-      ((s.out.mesh.rowwise() - centre.transpose()) * Q.transpose()).rowwise() + centre.transpose();
+  s.out.world_from_body = turnAboutCentroid(s.out.mesh, Q) * s.out.world_from_body;
 }
 
 Eigen::Vector3d ImageFitter::Impl::bodyUp(const Vertices& mesh) const {
@@ -401,10 +406,8 @@ void ImageFitter::Impl::limitLean(ImageState& s, Vertices& mesh, double max_lean
   if (!(lean > max_lean_rad)) return;
   const Eigen::Vector3d axis = up.cross(*s.up_in_world);
   if (!(axis.norm() > 1e-12)) return;
-  const Eigen::Matrix3d Q =
-      Eigen::AngleAxisd(lean - max_lean_rad, axis.normalized()).toRotationMatrix();
-  const Eigen::RowVector3d centre = mesh.colwise().mean();
-  mesh = ((mesh.rowwise() - centre) * Q.transpose()).rowwise() + centre;
+  turnAboutCentroid(mesh,
+                    Eigen::AngleAxisd(lean - max_lean_rad, axis.normalized()).toRotationMatrix());
 }
 
 Eigen::Vector3d ImageFitter::Impl::lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up,
