@@ -366,8 +366,9 @@ int runEvalFit(const FitEvalArgs& args) {
   });
   std::printf(
       "%d held-out dressed subjects (population seed %llu), markers: truth + 3 px noise, 15 %% "
-      "dropped; intrinsics unknown\n",
-      e.subjects, static_cast<unsigned long long>(options.seed));
+      "dropped; intrinsics %s\n",
+      e.subjects, static_cast<unsigned long long>(options.seed),
+      options.intrinsics_given ? "given (--intrinsics-given)" : "unknown");
   const char* header_row =
       "| case / scale | height cm | weight kg | girths cm | girth/height %% | rest mm | rest mm "
       "(scaled) | posed mm | IoU | focal %% | s / fit | fits |\n"
@@ -448,6 +449,8 @@ Command addEvalCommand(CLI::App& app) {
   fit->add_option("--focal-prior-sd", fit_args->options.fit.perspective.focal_prior_log_sd,
                   "The focal prior's s.d. of log f")
       ->capture_default_str();
+  fit->add_flag("--intrinsics-given", fit_args->options.intrinsics_given,
+                "Give the fitter each camera's true intrinsics (what the focal length costs)");
   fit->add_flag("--no-comparisons", fit_args->no_comparisons,
                 "Leave out the orthographic-only, markers-only, symmetric and independent fits");
   fit->add_flag("--json", fit_args->json, "Print the figures as one JSON object on the last line");

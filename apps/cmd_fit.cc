@@ -155,6 +155,7 @@ Command addFitCommand(CLI::App& app) {
             report["units"] = "metres; pixels; cameras x right, y down, z forward";
             report["model"] = args->model;
             report["converged"] = result.converged;
+            report["kept_iteration"] = result.kept_iteration;
             report["seconds"] = result.seconds;
             report["scale_reference"] = scaleReferenceName(result.scale);
             if (result.scale == ScaleReference::kNone) {
@@ -175,6 +176,7 @@ Command addFitCommand(CLI::App& app) {
                                               {"iou", it.iou},
                                               {"change_m", it.change_m},
                                               {"perspective", it.perspective},
+                                              {"score", it.score},
                                               {"seconds", it.seconds}});
             }
             writePly(out / "rest.ply", result.rest_mesh, model.triangles());

@@ -186,6 +186,7 @@ void fitOne(const SubjectJob& job, ImageFitter& fitter, const std::vector<EvalSc
   for (const EvalScene& scene : scenes) {
     FitImage image = scene.image;
     if (r.case_name == "auto_segmentation") image.mask = cv::Mat();
+    if (job.options.intrinsics_given) image.K = scene.camera.K;
     if (scale == ScaleReference::kFloor) image.floor = scene.floor;
     if (scale == ScaleReference::kCameraHeight) {
       image.floor = FloorInCamera{scene.floor.camera_height_m, std::nullopt, std::nullopt};

@@ -41,6 +41,9 @@ struct FitEvaluationOptions {
   bool comparisons = true;
   std::filesystem::path shared_data_dir;  // real backdrops (its real/); empty: procedural only
   ImageFitOptions fit;
+  // Tell the fitter each camera's true intrinsics (the acceptance's cases do not): what the
+  // focal length's uncertainty costs.
+  bool intrinsics_given = false;
   int threads = 1;  // subjects fitted in parallel (each fit on one core)
   // When set, each subject's case is written there as a fit file `embody fit` reads
   // (subject<i>_<case>/fit.json: floor and person height given, the strongest used) with

@@ -41,6 +41,7 @@ struct ImageState {
   std::vector<ImageMarker> markers;  // those the model can place
   std::vector<BodyPoint> points;     // their body points
   FittedImage out;
+  FittedImage best;  // out at the best-scoring iteration
   Vertices deformed;
   Vertices body, body_previous;  // the posed body in its own frame (no global motion)
   bool matched = false;          // pairs, markers and IoU are of the current body and camera
@@ -106,6 +107,7 @@ void ImageFitOptions::Check() const {
   require(orthographic_iterations >= 0, "orthographic_iterations must be >= 0");
   require(start_focal_35mm > 0 && std::isfinite(start_focal_35mm), "start_focal_35mm must be > 0");
   require(convergence_m > 0 && std::isfinite(convergence_m), "convergence_m must be > 0");
+  require(divergence_score > 0 && std::isfinite(divergence_score), "divergence_score must be > 0");
   require(marker_weight > 0 && std::isfinite(marker_weight), "marker_weight must be > 0");
   require(silhouette_weight >= 0 && std::isfinite(silhouette_weight),
           "silhouette_weight must be >= 0");
@@ -115,6 +117,7 @@ void ImageFitOptions::Check() const {
           "silhouette_inside_weight must be within [0, 1]");
   require(floor_contact_vertices >= 1, "floor_contact_vertices must be >= 1");
   require(max_lean_deg >= 0 && max_lean_deg <= 90, "max_lean_deg must be within [0, 90]");
+  require(floor_weight >= 0 && std::isfinite(floor_weight), "floor_weight must be >= 0");
   require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
   require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
   segmentation.Check();
@@ -187,6 +190,9 @@ struct ImageFitter::Impl {
   void limitLean(ImageState& s, Vertices& mesh, double max_lean_rad);
   Eigen::Vector3d bodyUp(const Vertices& mesh) const;  // unit, from the ankles to the head
   BodyPoint head_top, left_ankle, right_ankle;         // bodyUp's points
+  // How well the current body fits its image: IoU with the mask (0 without one) less
+  // twice the markers' RMS error relative to their extent (the start's score too).
+  static double score(const ImageState& s);
   // The current body under the current camera: its footprint, ICP pairs, where it puts
   // the markers, and the IoU. Run once after each change of the body or the camera.
   void match(ImageState& s, const ImageFitOptions& o);
@@ -295,10 +301,25 @@ void ImageFitter::Impl::addConstraints(ImageState& s, const ImageFitOptions& o) 
                        s.out.camera.ray(s.markers[i].pixel), w);
     marker_total += w;
   }
+  if (s.up_in_world && s.out.camera.isPerspective()) {
+    // The feet on the floor: the camera's height below its centre, along the world's up.
+    // With their rays that fixes where the body stands, which the view's rays alone leave
+    // free in depth.
+    const Eigen::Vector3d centre = s.out.camera.cam_from_world.inverse().translation();
+    const Eigen::Vector3d floor_point = centre - s.input->floor->camera_height_m * *s.up_in_world;
+    lowestPoint(s.out.mesh, *s.up_in_world, o.floor_contact_vertices);
+    const int k = std::min<int>(o.floor_contact_vertices, static_cast<int>(order.size()));
+    for (int i = 0; i < k; ++i) {
+      constraints.addPlane(order[i].second, floor_point, *s.up_in_world,
+                           o.floor_weight * marker_total / k);
+    }
+  }
   if (!o.use_silhouette || s.pairs.empty()) return;
-  // A pair's weight, less where the body lies inside the silhouette (clothes may fill it).
+  // A pair's weight, less where the body lies inside the silhouette (clothes may fill it);
+  // symmetric under the orthographic camera, whose iterations place the body and its pose.
+  const double inside = s.out.camera.isPerspective() ? o.silhouette_inside_weight : 1.0;
   auto weight = [&](const SilhouetteCorrespondence& pair) {
-    return pair.signed_distance_px < 0 ? o.silhouette_inside_weight * pair.weight : pair.weight;
+    return pair.signed_distance_px < 0 ? inside * pair.weight : pair.weight;
   };
   double pair_total = 0;
   for (const SilhouetteCorrespondence& pair : s.pairs) pair_total += pair.weight;
@@ -420,6 +441,18 @@ Eigen::Vector3d ImageFitter::Impl::lowestPoint(const Vertices& mesh, const Eigen
   Eigen::Vector3d point = Eigen::Vector3d::Zero();
   for (int i = 0; i < k; ++i) point += mesh.row(order[i].second).transpose();
   return point / k;
+}
+
+double ImageFitter::Impl::score(const ImageState& s) {
+  Eigen::AlignedBox2d extent;
+  double sq = 0;
+  for (const FittedMarker& m : s.out.markers) {
+    extent.extend(m.given_px);
+    sq += (m.fitted_px - m.given_px).squaredNorm();
+  }
+  const double rms = s.out.markers.empty() ? 0.0 : std::sqrt(sq / s.out.markers.size());
+  const double extent_px = s.out.markers.empty() ? 1.0 : std::max(1.0, extent.sizes().maxCoeff());
+  return s.out.iou - 2.0 * rms / extent_px;
 }
 
 void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
@@ -545,6 +578,8 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
     m.prepareImage(states[i], images[i], static_cast<int>(i), options);
     m.startOrthographic(states[i], options);
   }
+  double best_score = -std::numeric_limits<double>::infinity();
+  ShapeCoefficients best_x = result.x;
   for (int it = 0; it < options.max_iterations; ++it) {
     const auto iteration_start = Clock::now();
     const bool perspective_now = it >= options.orthographic_iterations;
@@ -609,15 +644,34 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
     record.silhouette_rms_px = silhouette_n ? std::sqrt(silhouette_sq / silhouette_n) : 0.0;
     record.iou = iou_sum / states.size();
     record.perspective = perspective_now;
+    // Alternating steps may wander off (a clothed silhouette pulling the body one way, the
+    // markers another): the fit keeps its best iteration by the same score as the start's,
+    // and stops when it has fallen far below it.
+    const bool reportable =
+        perspective_now || options.orthographic_iterations >= options.max_iterations;
+    record.score = 0;
+    for (const ImageState& s : states) record.score += m.score(s) / states.size();
     record.seconds = secondsSince(iteration_start);
     result.iterations.push_back(record);
     if (progress) progress(it + 1, options.max_iterations);
+    if (reportable && !(record.score <= best_score)) {
+      best_score = record.score;
+      result.kept_iteration = it;
+      best_x = result.x;
+      for (ImageState& s : states) s.best = s.out;
+    }
+    if (reportable && record.score < best_score - options.divergence_score) break;
     // Converged when the bodies stop moving under the camera they will be reported with.
     if (record.change_m < options.convergence_m &&
         (perspective_now || options.orthographic_iterations >= options.max_iterations)) {
       result.converged = true;
       break;
     }
+  }
+  if (result.kept_iteration >= 0 &&
+      result.kept_iteration + 1 < static_cast<int>(result.iterations.size())) {
+    result.x = best_x;
+    for (ImageState& s : states) s.out = std::move(s.best);
   }
   for (ImageState& s : states) result.images.push_back(std::move(s.out));
   model.synthesize(result.x, model.restPose(), m.workspace, result.rest_mesh);

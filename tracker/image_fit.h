@@ -53,6 +53,9 @@ struct ImageFitOptions {
   // global motion is left out, since body and camera may slide together along the view
   // where the focal length is weakly determined).
   double convergence_m = 0.5e-3;
+  // Each iteration is scored (ImageFitIteration::score); the fit reports the best one
+  // that has a reportable camera, and stops once an iteration scores this much below it.
+  double divergence_score = 0.1;
   bool use_silhouette = true;  // false: markers only (no mask needed)
   // Images without a mask are segmented automatically (Sec. 4.2): the body fitted to the
   // markers alone seeds GrabCut (tracker/person_segmentation.h), the fit runs on its mask,
@@ -64,13 +67,13 @@ struct ImageFitOptions {
   // sum over all planes of an image is scaled to silhouette_weight times the markers').
   double marker_weight = 1.0;
   double silhouette_weight = 1.0;
-  // Clothes only ever make a silhouette larger than the body: a silhouette pair where the
-  // body lies inside the image silhouette weighs this much of one where it pokes out
-  // (1: the paper's symmetric fit). On dressed subjects 0 does better (docs/image-fit.md:
-  // the symmetric fit grows the body into the clothes and, to keep its markers, leans it
-  // back in depth); on a tight silhouette it leaves the body thin (the real photo's IoU
-  // 0.82 against 0.91), so the default stays the paper's.
-  double silhouette_inside_weight = 1.0;
+  // Clothes only ever make a silhouette larger than the body: from the first perspective
+  // iteration on, a silhouette pair where the body lies inside the image silhouette weighs
+  // this much of one where it pokes out (the orthographic iterations, which place the body
+  // and its pose, are symmetric). 1 is the paper's symmetric fit, which grows the body
+  // into the clothes (docs/image-fit.md: on dressed subjects 0 halves the stature error);
+  // on a tight silhouette 0 leaves the body thin where nothing pulls it out.
+  double silhouette_inside_weight = 0.0;
   // The body's lowest points (kFloor, kCameraHeight): the mean of this many vertices
   // lowest along gravity is what stands on the floor.
   int floor_contact_vertices = 12;
@@ -79,6 +82,9 @@ struct ImageFitOptions {
   // their pitch and roll against it) or the body's then (kCameraHeight), and the body
   // leans from it by at most this much (head to ankles).
   double max_lean_deg = 10.0;
+  // kFloor, kCameraHeight, perspective iterations: the floor's plane on the body's lowest
+  // vertices in the Laplace deformation, this much of the markers' total weight.
+  double floor_weight = 1.0;
   // The scale reference (tracker/fit_input.h). kPersonHeight: the shape's regressed
   // stature is held at person_height_m. kFloor: each image's floor (FitImage::floor, with
   // tilt and roll) is where the body's lowest points stand: every perspective camera is
@@ -118,6 +124,9 @@ struct ImageFitIteration {
   double iou = 0;                // mean over images with a mask
   double change_m = 0;           // the largest image's change of shape and pose (above)
   bool perspective = false;      // the cameras were perspective
+  // Mean over images of the IoU with the mask (0 without one) less twice the markers' RMS
+  // error relative to the markers' extent in the image.
+  double score = 0;
   double seconds = 0;
 };
 
@@ -143,6 +152,9 @@ struct ImageFitResult {
   std::vector<FittedImage> images;
   std::vector<ImageFitIteration> iterations;
   bool converged = false;
+  // The iteration whose shape, poses and cameras are reported: the best-scoring one with
+  // the cameras asked for (perspective unless orthographic only); -1 if none.
+  int kept_iteration = -1;
   Vertices rest_mesh;                            // shape x in the rest pose, body frame
   std::optional<BodyMeasurements> measurements;  // from x, when the model has a regressor
   ScaleReference scale = ScaleReference::kNone;  // the reference that fixed the size
