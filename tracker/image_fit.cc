@@ -118,6 +118,7 @@ void ImageFitOptions::Check() const {
   require(floor_contact_vertices >= 1, "floor_contact_vertices must be >= 1");
   require(max_lean_deg >= 0 && max_lean_deg <= 90, "max_lean_deg must be within [0, 90]");
   require(floor_weight >= 0 && std::isfinite(floor_weight), "floor_weight must be >= 0");
+  require(floor_size_steps >= 0, "floor_size_steps must be >= 0");
   require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
   require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
   segmentation.Check();
@@ -179,6 +180,10 @@ struct ImageFitter::Impl {
   void startOrthographic(ImageState& s, const ImageFitOptions& o);
   void addConstraints(ImageState& s, const ImageFitOptions& o);
   void updateCamera(ImageState& s, bool to_perspective, const ImageFitOptions& o);
+  // kFloor, kCameraHeight: scales `mesh` about its lowest point (which the camera's
+  // height puts on the floor) by the factor that best fits the markers under the current
+  // camera (Gauss-Newton on the one factor, bounded to [0.7, 1.4]); returns it.
+  double scaleOnFloor(const ImageState& s, const ImageFitOptions& o, Vertices& mesh);
   // The mean of the `count` vertices of `mesh` lowest along `up`.
   Eigen::Vector3d lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up, int count);
   std::vector<std::pair<double, int>> order;  // scratch: the vertices' heights
@@ -431,6 +436,28 @@ void ImageFitter::Impl::limitLean(ImageState& s, Vertices& mesh, double max_lean
                     Eigen::AngleAxisd(lean - max_lean_rad, axis.normalized()).toRotationMatrix());
 }
 
+double ImageFitter::Impl::scaleOnFloor(const ImageState& s, const ImageFitOptions& o,
+                                       Vertices& mesh) {
+  const Eigen::Vector3d foot = lowestPoint(mesh, *s.up_in_world, o.floor_contact_vertices);
+  double scale = 1;
+  for (int step = 0; step < 5; ++step) {
+    double jtj = 0, jtr = 0;
+    for (size_t i = 0; i < s.markers.size(); ++i) {
+      const Eigen::Vector3d offset = s.points[i].evaluate(mesh) - foot;
+      const Eigen::Vector3d point = foot + scale * offset;
+      const Eigen::Vector2d along = s.out.camera.projectionJacobian(point) * offset;
+      const Eigen::Vector2d residual = s.markers[i].pixel - s.out.camera.project(point);
+      jtj += s.markers[i].confidence * along.squaredNorm();
+      jtr += s.markers[i].confidence * along.dot(residual);
+    }
+    if (!(jtj > 0)) break;
+    scale = std::clamp(scale + jtr / jtj, 0.7, 1.4);
+  }
+  if (!std::isfinite(scale)) return 1.0;
+  mesh = ((mesh.rowwise() - foot.transpose()) * scale).rowwise() + foot.transpose();
+  return scale;
+}
+
 Eigen::Vector3d ImageFitter::Impl::lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up,
                                                int count) {
   const int n = static_cast<int>(mesh.rows());
@@ -590,6 +617,15 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
       if (perspective_now && !s.out.camera.isPerspective()) {
         if (on_floor) m.standUpright(s, options);
         m.updateCamera(s, true, options);
+        // The orthographic camera fixed no size: on the floor, the body takes the one the
+        // markers' rays give (scaled about its feet, the camera refitted to it), since the
+        // Laplace deformation keeps the size it is given. Not with the camera's height
+        // alone: there the size would trade against the tilt taken from the body.
+        const bool floor_known = options.scale == ScaleReference::kFloor;
+        for (int step = 0; floor_known && step < options.floor_size_steps; ++step) {
+          m.scaleOnFloor(s, options, s.out.mesh);
+          m.updateCamera(s, false, options);
+        }
         m.match(s, options);
       }
       m.addConstraints(s, options);

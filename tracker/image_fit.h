@@ -85,6 +85,9 @@ struct ImageFitOptions {
   // kFloor, kCameraHeight, perspective iterations: the floor's plane on the body's lowest
   // vertices in the Laplace deformation, this much of the markers' total weight.
   double floor_weight = 1.0;
+  // kFloor, at the first perspective camera: this many rounds of scaling the body about
+  // its feet to fit the markers' rays and refitting the camera to it.
+  int floor_size_steps = 3;
   // The scale reference (tracker/fit_input.h). kPersonHeight: the shape's regressed
   // stature is held at person_height_m. kFloor: each image's floor (FitImage::floor, with
   // tilt and roll) is where the body's lowest points stand: every perspective camera is
