@@ -180,9 +180,9 @@ struct ImageFitter::Impl {
   void startOrthographic(ImageState& s, const ImageFitOptions& o);
   void addConstraints(ImageState& s, const ImageFitOptions& o);
   void updateCamera(ImageState& s, bool to_perspective, const ImageFitOptions& o);
-  // kFloor, kCameraHeight: scales `mesh` about its lowest point (which the camera's
-  // height puts on the floor) by the factor that best fits the markers under the current
-  // camera (Gauss-Newton on the one factor, bounded to [0.7, 1.4]); returns it.
+  // kFloor: scales `mesh` about its lowest point (which the camera's height puts on the
+  // floor) by the factor that best fits the markers under the current camera
+  // (Gauss-Newton on the one factor, bounded to [0.7, 1.4]); returns it.
   double scaleOnFloor(const ImageState& s, const ImageFitOptions& o, Vertices& mesh);
   // The mean of the `count` vertices of `mesh` lowest along `up`.
   Eigen::Vector3d lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up, int count);
