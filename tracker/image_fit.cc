@@ -26,6 +26,13 @@ Eigen::Isometry3d turnAboutCentroid(Vertices& mesh, const Eigen::Matrix3d& Q) {
   return Eigen::Translation3d(centre) * Eigen::Isometry3d(Q) * Eigen::Translation3d(-centre);
 }
 
+// How well a body fits an image: its footprint's IoU with the mask (0 without one) less
+// twice the markers' RMS error relative to their extent. Chooses the start and the
+// iteration the fit reports.
+double fitScore(double iou, double marker_rms_px, double marker_extent_px) {
+  return iou - 2.0 * marker_rms_px / std::max(1.0, marker_extent_px);
+}
+
 double meanDisplacement(const Vertices& a, const Vertices& b) {
   return a.rows() ? (a - b).rowwise().norm().mean() : 0.0;
 }
@@ -182,11 +189,14 @@ struct ImageFitter::Impl {
   void updateCamera(ImageState& s, bool to_perspective, const ImageFitOptions& o);
   // kFloor: scales `mesh` about its lowest point (which the camera's height puts on the
   // floor) by the factor that best fits the markers under the current camera
-  // (Gauss-Newton on the one factor, bounded to [0.7, 1.4]); returns it.
-  double scaleOnFloor(const ImageState& s, const ImageFitOptions& o, Vertices& mesh);
+  // (Gauss-Newton on the one factor, bounded to [0.7, 1.4]).
+  void scaleOnFloor(const ImageState& s, const ImageFitOptions& o, Vertices& mesh);
+  // Puts the `count` vertices of `mesh` lowest along `up` first in `order` (their height,
+  // index); returns how many that is (count within [1, #V]).
+  int sortLowest(const Vertices& mesh, const Eigen::Vector3d& up, int count);
+  std::vector<std::pair<double, int>> order;
   // The mean of the `count` vertices of `mesh` lowest along `up`.
   Eigen::Vector3d lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up, int count);
-  std::vector<std::pair<double, int>> order;  // scratch: the vertices' heights
   // kFloor, kCameraHeight, at the first perspective camera: the world's up (kFloor:
   // gravity's, the body turned upright in it; kCameraHeight: the body's).
   void standUpright(ImageState& s, const ImageFitOptions& o);
@@ -195,8 +205,7 @@ struct ImageFitter::Impl {
   void limitLean(ImageState& s, Vertices& mesh, double max_lean_rad);
   Eigen::Vector3d bodyUp(const Vertices& mesh) const;  // unit, from the ankles to the head
   BodyPoint head_top, left_ankle, right_ankle;         // bodyUp's points
-  // How well the current body fits its image: IoU with the mask (0 without one) less
-  // twice the markers' RMS error relative to their extent (the start's score too).
+  // fitScore of the current body under the current camera.
   static double score(const ImageState& s);
   // The current body under the current camera: its footprint, ICP pairs, where it puts
   // the markers, and the IoU. Run once after each change of the body or the camera.
@@ -251,7 +260,7 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
   }
   Eigen::AlignedBox2d extent;
   for (const Eigen::Vector2d& p : pixels) extent.extend(p);
-  const double extent_px = std::max(1.0, extent.sizes().maxCoeff());
+  const double extent_px = extent.sizes().maxCoeff();
   const CameraFit best = fitOrthographicCamera(points_3d, pixels, weights, size.width, size.height);
   std::vector<ImageCamera> candidates{best.camera};
   if (best.ambiguous) candidates.push_back(best.mirror_camera);
@@ -281,7 +290,7 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
     const double overlap = s.input->mask.empty()
                                ? 0.0
                                : silhouetteIoU(footprint, s.input->mask, s.input->valid_region);
-    const double score = overlap - 2.0 * rms / extent_px;
+    const double score = fitScore(overlap, rms, extent_px);
     if (score > best_score) {
       best_score = score;
       s.out.camera = camera;
@@ -312,8 +321,7 @@ void ImageFitter::Impl::addConstraints(ImageState& s, const ImageFitOptions& o) 
     // free in depth.
     const Eigen::Vector3d centre = s.out.camera.cam_from_world.inverse().translation();
     const Eigen::Vector3d floor_point = centre - s.input->floor->camera_height_m * *s.up_in_world;
-    lowestPoint(s.out.mesh, *s.up_in_world, o.floor_contact_vertices);
-    const int k = std::min<int>(o.floor_contact_vertices, static_cast<int>(order.size()));
+    const int k = sortLowest(s.out.mesh, *s.up_in_world, o.floor_contact_vertices);
     for (int i = 0; i < k; ++i) {
       constraints.addPlane(order[i].second, floor_point, *s.up_in_world,
                            o.floor_weight * marker_total / k);
@@ -392,8 +400,8 @@ void ImageFitter::Impl::updateCamera(ImageState& s, bool to_perspective, const I
   s.out.camera_rms_px = fit.rms_px;
   if (options.known_height) {
     FloorInCamera used = *s.input->floor;
-    const Eigen::Vector3d down = -(s.out.camera.cam_from_world.linear() * *s.up_in_world);
     if (o.scale == ScaleReference::kCameraHeight) {
+      const Eigen::Vector3d down = -(s.out.camera.cam_from_world.linear() * *s.up_in_world);
       used.tilt_rad = std::asin(std::clamp(down.z(), -1.0, 1.0));
       used.roll_rad = std::atan2(down.x(), down.y());
     }
@@ -436,8 +444,8 @@ void ImageFitter::Impl::limitLean(ImageState& s, Vertices& mesh, double max_lean
                     Eigen::AngleAxisd(lean - max_lean_rad, axis.normalized()).toRotationMatrix());
 }
 
-double ImageFitter::Impl::scaleOnFloor(const ImageState& s, const ImageFitOptions& o,
-                                       Vertices& mesh) {
+void ImageFitter::Impl::scaleOnFloor(const ImageState& s, const ImageFitOptions& o,
+                                     Vertices& mesh) {
   const Eigen::Vector3d foot = lowestPoint(mesh, *s.up_in_world, o.floor_contact_vertices);
   double scale = 1;
   for (int step = 0; step < 5; ++step) {
@@ -453,18 +461,22 @@ double ImageFitter::Impl::scaleOnFloor(const ImageState& s, const ImageFitOption
     if (!(jtj > 0)) break;
     scale = std::clamp(scale + jtr / jtj, 0.7, 1.4);
   }
-  if (!std::isfinite(scale)) return 1.0;
+  if (!std::isfinite(scale)) return;
   mesh = ((mesh.rowwise() - foot.transpose()) * scale).rowwise() + foot.transpose();
-  return scale;
 }
 
-Eigen::Vector3d ImageFitter::Impl::lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up,
-                                               int count) {
+int ImageFitter::Impl::sortLowest(const Vertices& mesh, const Eigen::Vector3d& up, int count) {
   const int n = static_cast<int>(mesh.rows());
   order.resize(n);
   for (int v = 0; v < n; ++v) order[v] = {up.dot(mesh.row(v).transpose()), v};
   const int k = std::clamp(count, 1, n);
   std::nth_element(order.begin(), order.begin() + (k - 1), order.end());
+  return k;
+}
+
+Eigen::Vector3d ImageFitter::Impl::lowestPoint(const Vertices& mesh, const Eigen::Vector3d& up,
+                                               int count) {
+  const int k = sortLowest(mesh, up, count);
   Eigen::Vector3d point = Eigen::Vector3d::Zero();
   for (int i = 0; i < k; ++i) point += mesh.row(order[i].second).transpose();
   return point / k;
@@ -477,9 +489,8 @@ double ImageFitter::Impl::score(const ImageState& s) {
     extent.extend(m.given_px);
     sq += (m.fitted_px - m.given_px).squaredNorm();
   }
-  const double rms = s.out.markers.empty() ? 0.0 : std::sqrt(sq / s.out.markers.size());
-  const double extent_px = s.out.markers.empty() ? 1.0 : std::max(1.0, extent.sizes().maxCoeff());
-  return s.out.iou - 2.0 * rms / extent_px;
+  if (s.out.markers.empty()) return s.out.iou;
+  return fitScore(s.out.iou, std::sqrt(sq / s.out.markers.size()), extent.sizes().maxCoeff());
 }
 
 void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
@@ -698,8 +709,7 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
     }
     if (reportable && record.score < best_score - options.divergence_score) break;
     // Converged when the bodies stop moving under the camera they will be reported with.
-    if (record.change_m < options.convergence_m &&
-        (perspective_now || options.orthographic_iterations >= options.max_iterations)) {
+    if (record.change_m < options.convergence_m && reportable) {
       result.converged = true;
       break;
     }
