@@ -311,6 +311,9 @@ nlohmann::json fitErrorsJson(const FitErrors& e, const std::string& case_name) {
   nlohmann::json j = {{"height_cm_mae", numberOrNull(e.height_cm)},
                       {"weight_kg_mae", numberOrNull(e.weight_kg)},
                       {"girth_cm_mae", numberOrNull(e.girth_cm)},
+                      {"height_cm_bias", numberOrNull(e.height_cm_bias)},
+                      {"weight_kg_bias", numberOrNull(e.weight_kg_bias)},
+                      {"girth_cm_bias", numberOrNull(e.girth_cm_bias)},
                       {"girth_to_height_pct", numberOrNull(e.girth_ratio_pct)},
                       {"vertex_mm_mean", numberOrNull(e.vertex_mm)},
                       {"vertex_mm_mean_scaled", numberOrNull(e.vertex_mm_scaled)},
@@ -330,9 +333,11 @@ nlohmann::json fitErrorsJson(const FitErrors& e, const std::string& case_name) {
 
 void printFitRow(const std::string& label, const FitErrors& e) {
   std::printf(
-      "| %s | %.2f | %.2f | %.2f | %.1f | %.1f | %.1f | %.1f | %.3f | %.1f | %.2f | %d%s |\n",
-      label.c_str(), e.height_cm, e.weight_kg, e.girth_cm, e.girth_ratio_pct, e.vertex_mm,
-      e.vertex_mm_scaled, e.posed_mm, e.iou, e.focal_pct, e.seconds, e.fits,
+      "| %s | %.2f (%+.1f) | %.2f (%+.1f) | %.2f (%+.1f) | %.1f | %.1f | %.1f | %.1f | %.3f | "
+      "%.1f | %.2f | %d%s |\n",
+      label.c_str(), e.height_cm, e.height_cm_bias, e.weight_kg, e.weight_kg_bias, e.girth_cm,
+      e.girth_cm_bias, e.girth_ratio_pct, e.vertex_mm, e.vertex_mm_scaled, e.posed_mm, e.iou,
+      e.focal_pct, e.seconds, e.fits,
       e.failures ? (" (" + std::to_string(e.failures) + " failed)").c_str() : "");
 }
 
@@ -366,9 +371,10 @@ int runEvalFit(const FitEvalArgs& args) {
   });
   std::printf(
       "%d held-out dressed subjects (population seed %llu), markers: truth + 3 px noise, 15 %% "
-      "dropped; intrinsics %s\n",
+      "dropped; intrinsics %s; errors: mean absolute (mean signed, estimate - truth)\n",
       e.subjects, static_cast<unsigned long long>(options.seed),
       options.intrinsics_given ? "given (--intrinsics-given)" : "unknown");
+  if (options.naked) std::printf("naked (--naked): no clothes, no hair\n");
   const char* header_row =
       "| case / scale | height cm | weight kg | girths cm | girth/height %% | rest mm | rest mm "
       "(scaled) | posed mm | IoU | focal %% | s / fit | fits |\n"
@@ -440,6 +446,16 @@ Command addEvalCommand(CLI::App& app) {
       ->delimiter(',');
   fit->add_option("--dump", fit_args->options.dump_dir,
                   "Write each case as a fit file (and its truth) into this folder");
+  fit->add_option("--iterations", fit_args->options.fit.max_iterations, "The fit's iteration cap")
+      ->capture_default_str();
+  fit->add_flag("!--no-keep-size", fit_args->options.fit.keep_size,
+                "Leave the Laplace-deformed body at its size (ImageFitOptions::keep_size)");
+  fit->add_option("--silhouette-weight", fit_args->options.fit.silhouette_weight,
+                  "The silhouette planes' total weight against the markers'")
+      ->capture_default_str();
+  fit->add_option("--shape-prior-weight", fit_args->options.fit.shape_prior_weight,
+                  "Weight of the shape prior (the coefficients' variances)")
+      ->capture_default_str();
   fit->add_option("--silhouette-inside-weight", fit_args->options.fit.silhouette_inside_weight,
                   "Weight of silhouette pairs where the body lies inside the silhouette (clothes)")
       ->capture_default_str();
@@ -451,6 +467,9 @@ Command addEvalCommand(CLI::App& app) {
       ->capture_default_str();
   fit->add_flag("--intrinsics-given", fit_args->options.intrinsics_given,
                 "Give the fitter each camera's true intrinsics (what the focal length costs)");
+  fit->add_flag(
+      "--naked", fit_args->options.naked,
+      "Subjects without clothes and hair, the scenes otherwise the same (what clothes cost)");
   fit->add_flag("--no-comparisons", fit_args->no_comparisons,
                 "Leave out the orthographic-only, markers-only, symmetric and independent fits");
   fit->add_flag("--json", fit_args->json, "Print the figures as one JSON object on the last line");

@@ -125,6 +125,12 @@ Command addFitCommand(CLI::App& app) {
   sub->add_option("--orthographic-iterations", args->options.orthographic_iterations,
                   "Iterations before the perspective camera")
       ->capture_default_str();
+  sub->add_option("--shape-prior-weight", args->options.shape_prior_weight,
+                  "Weight of the shape prior (the coefficients' variances)")
+      ->capture_default_str();
+  sub->add_option("--silhouette-weight", args->options.silhouette_weight,
+                  "The silhouette planes' total weight against the markers'")
+      ->capture_default_str();
   sub->add_option("--silhouette-inside-weight", args->options.silhouette_inside_weight,
                   "Weight of silhouette pairs where the body lies inside the silhouette (clothes)")
       ->capture_default_str();

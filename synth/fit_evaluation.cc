@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "capture/ply.h"
 #include "core/error.h"
 #include "core/random.h"
 #include "synth/fit_eval_scene.h"
@@ -115,6 +116,7 @@ struct Record {
   std::string case_name, scale, variant;  // variant "" for the fit itself
   bool failed = false;
   double height_cm = kNaN, weight_kg = kNaN, girth_cm = kNaN, girth_ratio_pct = kNaN;
+  double girth_cm_signed = kNaN;
   double vertex_mm = kNaN, vertex_mm_scaled = kNaN, posed_mm = kNaN, iou = kNaN;
   double focal_pct = kNaN, seconds = kNaN;
   bool near = false;
@@ -127,26 +129,30 @@ double meanDistanceMm(const Vertices& a, const Vertices& b) {
   return 1e3 * (a - b).rowwise().norm().mean();
 }
 
+// The shape's figures: measurements and the rest mesh against the truth.
+void scoreShape(const EvalScene& scene, const BodyMeasurements& m, const Vertices& rest_mesh,
+                Record& r) {
+  const BodyMeasurements& truth = scene.truth;
+  r.height_cm = 100 * (m.height_m - truth.height_m);
+  r.weight_kg = m.weight_kg - truth.weight_kg;
+  const double fitted[3] = {m.chest_girth_m, m.waist_girth_m, m.hip_girth_m};
+  const double real[3] = {truth.chest_girth_m, truth.waist_girth_m, truth.hip_girth_m};
+  r.girth_cm = r.girth_ratio_pct = r.girth_cm_signed = 0;
+  for (int g = 0; g < 3; ++g) {
+    r.girth_cm += 100 * std::abs(fitted[g] - real[g]) / 3;
+    r.girth_cm_signed += 100 * (fitted[g] - real[g]) / 3;
+    const double ratio = real[g] / truth.height_m;
+    r.girth_ratio_pct += 100 * std::abs(fitted[g] / m.height_m - ratio) / ratio / 3;
+  }
+  const Vertices rest = centred(rest_mesh), true_rest = centred(scene.rest_tracking);
+  r.vertex_mm = meanDistanceMm(rest, true_rest);
+  r.vertex_mm_scaled = meanDistanceMm(rest * (truth.height_m / m.height_m), true_rest);
+}
+
 void score(const BilinearModel& model, const std::vector<EvalScene>& scenes,
            const ImageFitResult& fit, Record& r) {
-  const BodyMeasurements& truth = scenes[0].truth;
   r.seconds = fit.seconds;
-  if (fit.measurements) {
-    const BodyMeasurements& m = *fit.measurements;
-    r.height_cm = 100 * (m.height_m - truth.height_m);
-    r.weight_kg = m.weight_kg - truth.weight_kg;
-    const double fitted[3] = {m.chest_girth_m, m.waist_girth_m, m.hip_girth_m};
-    const double real[3] = {truth.chest_girth_m, truth.waist_girth_m, truth.hip_girth_m};
-    r.girth_cm = r.girth_ratio_pct = 0;
-    for (int g = 0; g < 3; ++g) {
-      r.girth_cm += 100 * std::abs(fitted[g] - real[g]) / 3;
-      const double ratio = real[g] / truth.height_m;
-      r.girth_ratio_pct += 100 * std::abs(fitted[g] / m.height_m - ratio) / ratio / 3;
-    }
-    const Vertices rest = centred(fit.rest_mesh), true_rest = centred(scenes[0].rest_tracking);
-    r.vertex_mm = meanDistanceMm(rest, true_rest);
-    r.vertex_mm_scaled = meanDistanceMm(rest * (truth.height_m / m.height_m), true_rest);
-  }
+  if (fit.measurements) scoreShape(scenes[0], *fit.measurements, fit.rest_mesh, r);
   double posed = 0, iou = 0, focal = 0;
   int perspective = 0;
   cv::Mat footprint;
@@ -215,6 +221,7 @@ void dumpCase(const SubjectJob& job, const std::vector<EvalScene>& scenes, int i
               const std::string& name) {
   const std::filesystem::path dir =
       job.options.dump_dir / ("subject" + std::to_string(index) + "_" + name);
+  std::filesystem::create_directories(dir);
   FitInput input;
   nlohmann::json truth;
   for (const EvalScene& scene : scenes) {
@@ -222,7 +229,11 @@ void dumpCase(const SubjectJob& job, const std::vector<EvalScene>& scenes, int i
     if (name == "auto_segmentation") input.images.back().mask = cv::Mat();
     input.images.back().floor = scene.floor;
     truth["focal_px"].push_back(scene.camera.K(0, 0));
+    // The naked body in the camera's frame, as `embody fit` writes its image<i>.ply.
+    writePly(dir / ("truth" + std::to_string(input.images.size() - 1) + ".ply"),
+             scene.posed_tracking, job.model.triangles());
   }
+  writePly(dir / "truth_rest.ply", scenes[0].rest_tracking, job.model.triangles());
   input.person_height_m = scenes[0].truth.height_m;
   writeFitInput(input, dir / "fit.json");
   const BodyMeasurements& m = scenes[0].truth;
@@ -241,14 +252,49 @@ void runSubject(const SubjectJob& job, const Subject& subject, int index,
     const std::string& name = job.cases[c];
     Random random = Random::derived(job.options.seed, 1000 * (index + 1) + c);
     std::vector<bool> real;
-    const std::vector<EvalSceneOptions> scene_options =
+    std::vector<EvalSceneOptions> scene_options =
         caseScenes(name, subject.target.male, random, !job.backdrops.empty(), real);
+    // Drawn, then dropped, so that the scenes are those of the dressed evaluation.
+    if (job.options.naked) {
+      for (EvalSceneOptions& o : scene_options) o.clothes.clear(), o.hair.clear();
+    }
     std::vector<EvalScene> scenes;
     for (size_t i = 0; i < scene_options.size(); ++i) {
       scenes.push_back(
           renderer.render(subject, scene_options[i], real[i] ? job.backdrops : kNoBackdrops));
     }
     if (!job.options.dump_dir.empty()) dumpCase(job, scenes, index, name);
+    {
+      // What the model can say at best: the true rest mesh projected onto the shape space.
+      Record best;
+      best.case_name = name;
+      best.scale = scaleReferenceName(ScaleReference::kNone);
+      best.variant = "projected_truth";
+      ShapeCoefficients x;
+      BilinearModel::Workspace workspace;
+      job.model.projectShape(scenes[0].rest_tracking, job.model.restPose(), workspace, x);
+      Vertices rest;
+      job.model.synthesize(x, job.model.restPose(), workspace, rest);
+      scoreShape(scenes[0], job.model.predictMeasurements(x), rest, best);
+      // Each true posed body projected onto the pose space with that shape.
+      double posed = 0, iou = 0;
+      PoseCoefficients y;
+      Eigen::Isometry3d camera_from_body;
+      Vertices mesh;
+      cv::Mat footprint;
+      for (const EvalScene& scene : scenes) {
+        job.model.projectPose(scene.posed_tracking, x, workspace, y, &camera_from_body);
+        job.model.synthesize(x, y, camera_from_body, workspace, mesh);
+        posed += meanDistanceMm(centred(mesh), centred(scene.posed_tracking)) / scenes.size();
+        ImageCamera camera = ImageCamera::perspective(scene.camera);
+        camera.cam_from_world = Eigen::Isometry3d::Identity();
+        renderModelMask(mesh, job.model.triangles(), camera, {}, footprint);
+        iou += silhouetteIoU(footprint, scene.image.mask, scene.image.valid_region) / scenes.size();
+      }
+      best.posed_mm = posed;
+      best.iou = iou;
+      out.push_back(best);
+    }
     for (ScaleReference scale : job.scales) {
       Record r;
       r.case_name = name;
@@ -315,7 +361,7 @@ double sdOf(const std::vector<double>& v) {
 FitErrors aggregate(const std::vector<const Record*>& records) {
   FitErrors e;
   std::vector<double> height, weight, girth, ratio, vertex, scaled, posed, iou, focal, near,
-      seconds, signed_height;
+      seconds, signed_height, signed_weight, signed_girth;
   std::map<int, std::vector<double>> groups;
   for (const Record* r : records) {
     if (r->failed) {
@@ -326,7 +372,9 @@ FitErrors aggregate(const std::vector<const Record*>& records) {
     height.push_back(std::abs(r->height_cm));
     signed_height.push_back(r->height_cm);
     weight.push_back(std::abs(r->weight_kg));
+    signed_weight.push_back(r->weight_kg);
     girth.push_back(r->girth_cm);
+    signed_girth.push_back(r->girth_cm_signed);
     ratio.push_back(r->girth_ratio_pct);
     vertex.push_back(r->vertex_mm);
     scaled.push_back(r->vertex_mm_scaled);
@@ -340,6 +388,9 @@ FitErrors aggregate(const std::vector<const Record*>& records) {
   e.height_cm = meanOf(height);
   e.weight_kg = meanOf(weight);
   e.girth_cm = meanOf(girth);
+  e.height_cm_bias = meanOf(signed_height);
+  e.weight_kg_bias = meanOf(signed_weight);
+  e.girth_cm_bias = meanOf(signed_girth);
   e.girth_ratio_pct = meanOf(ratio);
   e.vertex_mm = meanOf(vertex);
   e.vertex_mm_scaled = meanOf(scaled);

@@ -44,6 +44,9 @@ struct FitEvaluationOptions {
   // Tell the fitter each camera's true intrinsics (the acceptance's cases do not): what the
   // focal length's uncertainty costs.
   bool intrinsics_given = false;
+  // Render the subjects without clothes and hair (the same scenes otherwise): what the
+  // clothes cost.
+  bool naked = false;
   int threads = 1;  // subjects fitted in parallel (each fit on one core)
   // When set, each subject's case is written there as a fit file `embody fit` reads
   // (subject<i>_<case>/fit.json: floor and person height given, the strongest used) with
@@ -57,7 +60,9 @@ struct FitErrors {
   int fits = 0;      // that finished
   int failures = 0;  // that threw (their messages in FitEvaluation::failures)
   double height_cm = 0, weight_kg = 0;
-  double girth_cm = 0;          // chest, waist and hip pooled
+  double girth_cm = 0;  // chest, waist and hip pooled
+  // Signed means (estimate - truth): how much of each error is a bias.
+  double height_cm_bias = 0, weight_kg_bias = 0, girth_cm_bias = 0;
   double girth_ratio_pct = 0;   // girth / height against the truth's, scale-free
   double vertex_mm = 0;         // rest mesh, translation aligned
   double vertex_mm_scaled = 0;  // the same after scaling to the true stature

@@ -65,9 +65,11 @@ embody_add_test(model_evaluation SOURCES synth/model_evaluation_test.cc
 target_compile_definitions(embody_model_evaluation_tests PRIVATE
   EMBODY_BASELINE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/baselines")
 # The image fit on bodies of the default model, rendered by synth's camera (an
-# independent rasteriser): tracker + synth, skipped without the default model.
-embody_add_test(fit SOURCES fit/image_fit_test.cc
-  DEPS embody_tracker embody_synth embody_test_support nlohmann_json::nlohmann_json
+# independent rasteriser), and `embody eval fit` on one MakeHuman subject: tracker +
+# synth, skipped without the default model (and MakeHuman, for the evaluation).
+embody_add_test(fit SOURCES fit/image_fit_test.cc fit/fit_evaluation_test.cc
+  DEPS embody_tracker embody_synth embody_test_support embody_test_makehuman
+       nlohmann_json::nlohmann_json
   LABELS "tracker;slow")
 target_compile_definitions(embody_fit_tests PRIVATE
   EMBODY_FIT_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fit/data")

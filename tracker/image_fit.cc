@@ -149,11 +149,25 @@ struct ImageFitter::Impl {
         laplace(m.vertexCount(), m.triangles(), keypointVertexSets(m)),
         head_top(bodyPoint(m, Marker::kHeadTop)),
         left_ankle(bodyPoint(m, Marker::kLeftAnkle)),
-        right_ankle(bodyPoint(m, Marker::kRightAnkle)) {
+        right_ankle(bodyPoint(m, Marker::kRightAnkle)),
+        edges(uniqueEdges(m.triangles())) {
     if (left_ankle.empty() || right_ankle.empty()) {
       left_ankle = bodyPoint(m, Marker::kLeftFoot);
       right_ankle = bodyPoint(m, Marker::kRightFoot);
     }
+  }
+
+  static std::vector<std::pair<int, int>> uniqueEdges(const Triangles& triangles) {
+    std::vector<std::pair<int, int>> list;
+    for (int t = 0; t < triangles.rows(); ++t) {
+      for (int c = 0; c < 3; ++c) {
+        const int a = triangles(t, c), b = triangles(t, (c + 1) % 3);
+        list.emplace_back(std::min(a, b), std::max(a, b));
+      }
+    }
+    std::sort(list.begin(), list.end());
+    list.erase(std::unique(list.begin(), list.end()), list.end());
+    return list;
   }
 
   // The Laplace deformation couples a multi-vertex point's vertices in its fixed pattern.
@@ -205,6 +219,13 @@ struct ImageFitter::Impl {
   void limitLean(ImageState& s, Vertices& mesh, double max_lean_rad);
   Eigen::Vector3d bodyUp(const Vertices& mesh) const;  // unit, from the ankles to the head
   BodyPoint head_top, left_ankle, right_ankle;         // bodyUp's points
+  // Perspective, no floor: rays and planes through the camera's centre hold every image
+  // constraint under scaling about it, and the linear Laplacian lets the body shrink
+  // along them (towards the camera, so it still fills the silhouette). Scales `deformed`
+  // about the centre back to the summed edge length of `reference`.
+  void keepSize(const ImageState& s, const Vertices& reference, Vertices& deformed) const;
+  double edgeLength(const Vertices& mesh) const;
+  std::vector<std::pair<int, int>> edges;  // the topology's, each once
   // fitScore of the current body under the current camera.
   static double score(const ImageState& s);
   // The current body under the current camera: its footprint, ICP pairs, where it puts
@@ -465,6 +486,22 @@ void ImageFitter::Impl::scaleOnFloor(const ImageState& s, const ImageFitOptions&
   mesh = ((mesh.rowwise() - foot.transpose()) * scale).rowwise() + foot.transpose();
 }
 
+double ImageFitter::Impl::edgeLength(const Vertices& mesh) const {
+  double sum = 0;
+  for (const auto& [a, b] : edges) sum += (mesh.row(a) - mesh.row(b)).norm();
+  return sum;
+}
+
+void ImageFitter::Impl::keepSize(const ImageState& s, const Vertices& reference,
+                                 Vertices& deformed) const {
+  const double scale = edgeLength(reference) / edgeLength(deformed);
+  if (!std::isfinite(scale) || scale <= 0) return;
+  const Eigen::RowVector3d centre = s.out.camera.cam_from_world.inverse().translation().transpose();
+  deformed.rowwise() -= centre;
+  deformed *= scale;
+  deformed.rowwise() += centre;
+}
+
 int ImageFitter::Impl::sortLowest(const Vertices& mesh, const Eigen::Vector3d& up, int count) {
   const int n = static_cast<int>(mesh.rows());
   order.resize(n);
@@ -647,6 +684,9 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
         throw Error(s.name + ": the fit diverged (the deformed body is not finite)");
       }
       if (s.up_in_world) m.limitLean(s, s.deformed, options.max_lean_deg * M_PI / 180.0);
+      if (options.keep_size && s.out.camera.isPerspective() && !s.up_in_world) {
+        m.keepSize(s, s.out.mesh, s.deformed);
+      }
       model.projectPose(s.deformed, result.x, m.workspace, s.out.y, &s.out.world_from_body);
     }
     // Step 3's shape: one x for every image.

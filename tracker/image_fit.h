@@ -98,6 +98,10 @@ struct ImageFitOptions {
   // iteration, only the camera's height given. Both need perspective iterations.
   ScaleReference scale = ScaleReference::kNone;
   double person_height_m = 0;  // metres, for kPersonHeight
+  // Perspective iterations without a floor: the Laplace-deformed body is scaled about the
+  // camera's centre back to its size before the deformation (which changes no marker ray
+  // or silhouette plane residual: they pass through the centre).
+  bool keep_size = true;
   // The shape prior (BilinearModel::solveShape): 0 none.
   double shape_prior_weight = 1e-4;
   LaplaceDeformationOptions laplace;

@@ -110,6 +110,39 @@ TEST(ImageFitTest, KnownHeightFixesTheSize) {
   EXPECT_ERROR_HAS(fitter.fit({scene.image}, options), "needs its floor");
 }
 
+// The image's rays and silhouette planes all pass through the camera's centre, so they
+// leave the body free to shrink towards it; the linear Laplace deformation does, a little
+// each iteration, and the pose then crouches to match. keep_size scales each deformed
+// body back about the centre. With the intrinsics and the stature given, the posed body
+// at 4.5 m ends 10 cm too near with it, 14 cm without (the pose still bends in depth,
+// which one view does not see).
+TEST(ImageFitTest, TheBodyKeepsItsSizeAlongTheRays) {
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
+  FitScene scene = turnedBody(model);
+  scene.image.K = scene.camera.K;
+  ImageFitOptions options;
+  options.silhouette_inside_weight = 1;  // a naked body: its silhouette is the body
+  options.scale = ScaleReference::kPersonHeight;
+  options.person_height_m = model.predictMeasurements(scene.x).height_m;
+  auto depth = [](const Vertices& mesh, const Eigen::Isometry3d& cam_from_world) {
+    return (cam_from_world * Eigen::Vector3d(mesh.colwise().mean().transpose())).z();
+  };
+  const double true_depth = depth(scene.mesh, scene.camera.cam_from_world);
+  ImageFitter fitter(model);
+  double error[2];
+  for (const bool keep : {true, false}) {
+    options.keep_size = keep;
+    const ImageFitResult result = fitter.fit({scene.image}, options);
+    const FittedImage& fitted = result.images[0];
+    error[keep] = depth(fitted.mesh, fitted.camera.cam_from_world) - true_depth;
+    std::cout << "keep_size " << keep << ": depth error " << error[keep] << " m, IoU " << fitted.iou
+              << "\n";
+  }
+  EXPECT_LT(std::abs(error[true]), 0.12);
+  EXPECT_LT(std::abs(error[true]), std::abs(error[false]));
+}
+
 // The floor fixes the size: with the camera's height above it and its tilt and roll
 // given, the body that stands on it has the true stature; with the height alone (the
 // tilt estimated from the body) the stature is reported beside it.
