@@ -2,8 +2,9 @@
 // MakeHuman subjects the model was never trained on (a population drawn with a seed the
 // database never used), scored against the synthetic world's exact truth. Cases:
 //   frontal            one view, a normal lens (40-60 mm equivalent) the fitter is not told;
-//   unknown_focal      one view, a lens of 24-85 mm (log-uniform), the distance following
-//                      it (wide lenses near: strong perspective; long ones far);
+//   unknown_focal      one view: half of them near with a wide lens (20-30 mm, 1.5-2.5 m:
+//                      strong perspective), half a lens of 24-85 mm (log-uniform) at
+//                      the distance that frames the person (long lenses far);
 //   multi4             4 images of one subject, different poses, views and lenses, one shape;
 //   occluded           one view, the lower body hidden (valid region: above the hips);
 //   loose_clothes      one view in a dress or a coat;
