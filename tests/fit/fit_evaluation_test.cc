@@ -43,9 +43,10 @@ TEST(FitEvaluationTest, ReportsTheFitBesideTheModelsFloor) {
   const FitErrors& fit = dressed.cases.at("frontal").at("person_height");
   EXPECT_EQ(fit.fits, 1);
   EXPECT_NEAR(fit.height_cm, 0.0, 1.0);  // the stature given
-  // One subject: each mean absolute error is the absolute value of its signed mean.
+  // One subject: the weight's mean absolute error is its signed mean's absolute value;
+  // the girths' pools three girths, so it bounds the signed mean.
   EXPECT_NEAR(fit.weight_kg, std::abs(fit.weight_kg_bias), 1e-9);
-  EXPECT_NEAR(fit.girth_cm, std::abs(fit.girth_cm_bias), fit.girth_cm + 1e-9);
+  EXPECT_LE(std::abs(fit.girth_cm_bias), fit.girth_cm + 1e-9);
   EXPECT_GT(fit.iou, 0.6);
   // The true rest body projected onto the shape space: within the model's own figures
   // (README: 1.4 kg, 0.4 cm on held-out subjects), its posed bodies within a few mm.

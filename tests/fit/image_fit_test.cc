@@ -112,10 +112,10 @@ TEST(ImageFitTest, KnownHeightFixesTheSize) {
 
 // The image's rays and silhouette planes all pass through the camera's centre, so they
 // leave the body free to shrink towards it; the linear Laplace deformation does, a little
-// each iteration, and the pose then crouches to match. keep_size scales each deformed
-// body back about the centre. With the intrinsics and the stature given, the posed body
-// at 4.5 m ends 10 cm too near with it, 14 cm without (the pose still bends in depth,
-// which one view does not see).
+// each iteration, and the projection reads the smaller body as a smaller or bent one.
+// keep_size scales each deformed body back about the centre. With the intrinsics and the stature
+// given, the posed body at 4.5 m ends 10 cm too near with it, 14 cm without (the pose still bends
+// in depth, which one view does not see).
 TEST(ImageFitTest, TheBodyKeepsItsSizeAlongTheRays) {
   EMBODY_REQUIRE_DEFAULT_MODEL();
   const BilinearModel& model = *loadedDefaultModel();
