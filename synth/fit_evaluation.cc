@@ -85,11 +85,11 @@ std::vector<EvalSceneOptions> caseScenes(const std::string& name, bool male, Ran
     // Half the views near with a wide lens (strong perspective: 20-30 mm framing 2.05-2.25
     // m of view, 1.5-2.5 m away), half of any lens at the distance that frames the person.
     const bool near = random.uniform() < 0.5;
-    const double focal = near ? random.uniform(20, 30)
-                              : std::exp(random.uniform(std::log(24.0), std::log(85.0)));
+    const double focal =
+        near ? random.uniform(20, 30) : std::exp(random.uniform(std::log(24.0), std::log(85.0)));
     const double view_m = near ? random.uniform(2.05, 2.25) : random.uniform(2.3, 3.0);
-    scenes.push_back(viewOf(focal, framingDistance(focal, 640, 480, view_m),
-                            random.uniform(-20, 20), random));
+    scenes.push_back(
+        viewOf(focal, framingDistance(focal, 640, 480, view_m), random.uniform(-20, 20), random));
     scenes.back().pose = standing();
   } else if (name == "multi4") {
     const double base = random.uniform(-15, 15);
