@@ -446,25 +446,7 @@ Command addEvalCommand(CLI::App& app) {
       ->delimiter(',');
   fit->add_option("--dump", fit_args->options.dump_dir,
                   "Write each case as a fit file (and its truth) into this folder");
-  fit->add_option("--iterations", fit_args->options.fit.max_iterations, "The fit's iteration cap")
-      ->capture_default_str();
-  fit->add_flag("!--no-keep-size", fit_args->options.fit.keep_size,
-                "Leave the Laplace-deformed body at its size (ImageFitOptions::keep_size)");
-  fit->add_option("--silhouette-weight", fit_args->options.fit.silhouette_weight,
-                  "The silhouette planes' total weight against the markers'")
-      ->capture_default_str();
-  fit->add_option("--shape-prior-weight", fit_args->options.fit.shape_prior_weight,
-                  "Weight of the shape prior (the coefficients' variances)")
-      ->capture_default_str();
-  fit->add_option("--silhouette-inside-weight", fit_args->options.fit.silhouette_inside_weight,
-                  "Weight of silhouette pairs where the body lies inside the silhouette (clothes)")
-      ->capture_default_str();
-  fit->add_option("--focal-prior-mm", fit_args->options.fit.perspective.focal_prior_35mm,
-                  "The focal prior's lens, 35 mm equivalent (0: none)")
-      ->capture_default_str();
-  fit->add_option("--focal-prior-sd", fit_args->options.fit.perspective.focal_prior_log_sd,
-                  "The focal prior's s.d. of log f")
-      ->capture_default_str();
+  addImageFitOptions(fit, fit_args->options.fit);
   fit->add_flag("--intrinsics-given", fit_args->options.intrinsics_given,
                 "Give the fitter each camera's true intrinsics (what the focal length costs)");
   fit->add_flag(

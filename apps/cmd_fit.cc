@@ -105,6 +105,31 @@ std::vector<double> toVector(const Eigen::VectorXd& v) { return {v.data(), v.dat
 
 }  // namespace
 
+void addImageFitOptions(CLI::App* sub, ImageFitOptions& options) {
+  sub->add_option("--iterations", options.max_iterations, "The fit's iteration cap")
+      ->capture_default_str();
+  sub->add_option("--orthographic-iterations", options.orthographic_iterations,
+                  "Iterations before the perspective camera")
+      ->capture_default_str();
+  sub->add_option("--shape-prior-weight", options.shape_prior_weight,
+                  "Weight of the shape prior (the coefficients' variances)")
+      ->capture_default_str();
+  sub->add_option("--silhouette-weight", options.silhouette_weight,
+                  "The silhouette planes' total weight against the markers'")
+      ->capture_default_str();
+  sub->add_option("--silhouette-inside-weight", options.silhouette_inside_weight,
+                  "Weight of silhouette pairs where the body lies inside the silhouette (clothes)")
+      ->capture_default_str();
+  sub->add_flag("!--no-keep-size", options.keep_size,
+                "Leave the Laplace-deformed body at its size (ImageFitOptions::keep_size)");
+  sub->add_option("--focal-prior-mm", options.perspective.focal_prior_35mm,
+                  "The focal prior's lens, 35 mm equivalent (0: none)")
+      ->capture_default_str();
+  sub->add_option("--focal-prior-sd", options.perspective.focal_prior_log_sd,
+                  "The focal prior's s.d. of log f")
+      ->capture_default_str();
+}
+
 Command addFitCommand(CLI::App& app) {
   auto* sub = app.add_subcommand(
       "fit", "Fit pose, shape and camera of one person to images with masks and markers");
@@ -121,19 +146,7 @@ Command addFitCommand(CLI::App& app) {
   sub->add_option("input", args->input, "Fit file (JSON, docs/fit-input.md)")->required();
   sub->add_option("--out", args->out, "Output folder")->capture_default_str();
   sub->add_option("--model", args->model, "Model file (.embodymd)")->capture_default_str();
-  sub->add_option("--iterations", args->options.max_iterations)->capture_default_str();
-  sub->add_option("--orthographic-iterations", args->options.orthographic_iterations,
-                  "Iterations before the perspective camera")
-      ->capture_default_str();
-  sub->add_option("--shape-prior-weight", args->options.shape_prior_weight,
-                  "Weight of the shape prior (the coefficients' variances)")
-      ->capture_default_str();
-  sub->add_option("--silhouette-weight", args->options.silhouette_weight,
-                  "The silhouette planes' total weight against the markers'")
-      ->capture_default_str();
-  sub->add_option("--silhouette-inside-weight", args->options.silhouette_inside_weight,
-                  "Weight of silhouette pairs where the body lies inside the silhouette (clothes)")
-      ->capture_default_str();
+  addImageFitOptions(sub, args->options);
   sub->add_flag("--orthographic", args->orthographic, "Keep the orthographic camera throughout");
   sub->add_flag("--markers-only", args->markers_only, "Leave the silhouette out (markers alone)");
   sub->add_flag("--quiet", args->quiet, "No progress on the terminal");

@@ -7,6 +7,7 @@
 #include <limits>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <thread>
 
 #include "capture/ply.h"
@@ -253,6 +254,10 @@ void dumpCase(const SubjectJob& job, const std::vector<EvalScene>& scenes, int i
 void runSubject(const SubjectJob& job, const Subject& subject, int index,
                 EvalSceneRenderer& renderer, ImageFitter& fitter, std::vector<Record>& out,
                 std::vector<std::string>& failures) {
+  std::optional<Record> projected_shape;  // the projected truth's shape figures
+  ShapeCoefficients projected_x;
+  BilinearModel::Workspace workspace;
+  Vertices mesh;
   for (size_t c = 0; c < job.cases.size(); ++c) {
     const std::string& name = job.cases[c];
     Random random = Random::derived(job.options.seed, 1000 * (index + 1) + c);
@@ -270,34 +275,35 @@ void runSubject(const SubjectJob& job, const Subject& subject, int index,
     }
     if (!job.options.dump_dir.empty()) dumpCase(job, scenes, index, name);
     {
-      // What the model can say at best: the true rest mesh projected onto the shape space.
-      Record best;
+      // What the model can say at best: the true rest mesh projected onto the shape space
+      // (once per subject: every case has the same one), and each true posed body onto
+      // the pose space with that shape.
+      if (!projected_shape) {
+        projected_shape.emplace();
+        projected_shape->variant = "projected_truth";
+        projected_shape->scale = scaleReferenceName(ScaleReference::kNone);
+        job.model.projectShape(scenes[0].rest_tracking, job.model.restPose(), workspace,
+                               projected_x);
+        job.model.synthesize(projected_x, job.model.restPose(), workspace, mesh);
+        scoreShape(scenes[0], job.model.predictMeasurements(projected_x), mesh, *projected_shape);
+      }
+      Record best = *projected_shape;
       best.case_name = name;
-      best.scale = scaleReferenceName(ScaleReference::kNone);
-      best.variant = "projected_truth";
-      ShapeCoefficients x;
-      BilinearModel::Workspace workspace;
-      job.model.projectShape(scenes[0].rest_tracking, job.model.restPose(), workspace, x);
-      Vertices rest;
-      job.model.synthesize(x, job.model.restPose(), workspace, rest);
-      scoreShape(scenes[0], job.model.predictMeasurements(x), rest, best);
-      // Each true posed body projected onto the pose space with that shape.
-      double posed = 0, iou = 0;
+      best.posed_mm = best.iou = 0;
       PoseCoefficients y;
       Eigen::Isometry3d camera_from_body;
-      Vertices mesh;
       cv::Mat footprint;
       for (const EvalScene& scene : scenes) {
-        job.model.projectPose(scene.posed_tracking, x, workspace, y, &camera_from_body);
-        job.model.synthesize(x, y, camera_from_body, workspace, mesh);
-        posed += meanDistanceMm(centred(mesh), centred(scene.posed_tracking)) / scenes.size();
+        job.model.projectPose(scene.posed_tracking, projected_x, workspace, y, &camera_from_body);
+        job.model.synthesize(projected_x, y, camera_from_body, workspace, mesh);
+        best.posed_mm +=
+            meanDistanceMm(centred(mesh), centred(scene.posed_tracking)) / scenes.size();
         ImageCamera camera = ImageCamera::perspective(scene.camera);
         camera.cam_from_world = Eigen::Isometry3d::Identity();
         renderModelMask(mesh, job.model.triangles(), camera, {}, footprint);
-        iou += silhouetteIoU(footprint, scene.image.mask, scene.image.valid_region) / scenes.size();
+        best.iou +=
+            silhouetteIoU(footprint, scene.image.mask, scene.image.valid_region) / scenes.size();
       }
-      best.posed_mm = posed;
-      best.iou = iou;
       out.push_back(best);
     }
     for (ScaleReference scale : job.scales) {

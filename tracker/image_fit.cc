@@ -33,6 +33,13 @@ double fitScore(double iou, double marker_rms_px, double marker_extent_px) {
   return iou - 2.0 * marker_rms_px / std::max(1.0, marker_extent_px);
 }
 
+// Scales `mesh` about `point` in place.
+void scaleAbout(Vertices& mesh, const Eigen::Vector3d& point, double factor) {
+  mesh.rowwise() -= point.transpose();
+  mesh *= factor;
+  mesh.rowwise() += point.transpose();
+}
+
 double meanDisplacement(const Vertices& a, const Vertices& b) {
   return a.rows() ? (a - b).rowwise().norm().mean() : 0.0;
 }
@@ -482,8 +489,7 @@ void ImageFitter::Impl::scaleOnFloor(const ImageState& s, const ImageFitOptions&
     if (!(jtj > 0)) break;
     scale = std::clamp(scale + jtr / jtj, 0.7, 1.4);
   }
-  if (!std::isfinite(scale)) return;
-  mesh = ((mesh.rowwise() - foot.transpose()) * scale).rowwise() + foot.transpose();
+  if (std::isfinite(scale)) scaleAbout(mesh, foot, scale);
 }
 
 double ImageFitter::Impl::edgeLength(const Vertices& mesh) const {
@@ -495,11 +501,9 @@ double ImageFitter::Impl::edgeLength(const Vertices& mesh) const {
 void ImageFitter::Impl::keepSize(const ImageState& s, const Vertices& reference,
                                  Vertices& deformed) const {
   const double scale = edgeLength(reference) / edgeLength(deformed);
-  if (!std::isfinite(scale) || scale <= 0) return;
-  const Eigen::RowVector3d centre = s.out.camera.cam_from_world.inverse().translation().transpose();
-  deformed.rowwise() -= centre;
-  deformed *= scale;
-  deformed.rowwise() += centre;
+  if (std::isfinite(scale) && scale > 0) {
+    scaleAbout(deformed, s.out.camera.cam_from_world.inverse().translation(), scale);
+  }
 }
 
 int ImageFitter::Impl::sortLowest(const Vertices& mesh, const Eigen::Vector3d& up, int count) {
