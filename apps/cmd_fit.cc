@@ -128,6 +128,30 @@ void addImageFitOptions(CLI::App* sub, ImageFitOptions& options) {
   sub->add_option("--focal-prior-sd", options.perspective.focal_prior_log_sd,
                   "The focal prior's s.d. of log f")
       ->capture_default_str();
+  sub->add_option("--refinement-steps", options.refinement_steps,
+                  "Steps of the refinement in the model's coefficients after the loop (0: none; "
+                  "with known intrinsics only, unless --refine-unknown-intrinsics)")
+      ->capture_default_str();
+  sub->add_flag("--refine-unknown-intrinsics", options.refine_unknown_intrinsics,
+                "Refine in the model's coefficients when the focal length is unknown too");
+  sub->add_option("--refine-inside-weight", options.refinement.silhouette_inside_weight,
+                  "The refinement's weight of pairs where the body lies inside the silhouette")
+      ->capture_default_str();
+  sub->add_option("--refine-pose-components", options.refinement.pose_components_per_part,
+                  "The refinement's pose components per body part")
+      ->capture_default_str();
+  sub->add_option("--refine-shape-components", options.refinement.shape_components,
+                  "The refinement's shape components")
+      ->capture_default_str();
+  sub->add_option("--refine-pose-prior", options.refinement.pose_prior_weight,
+                  "The refinement's pose prior weight")
+      ->capture_default_str();
+  sub->add_option("--refine-silhouette-weight", options.refinement.silhouette_weight,
+                  "The refinement's silhouette pairs' total weight against the markers'")
+      ->capture_default_str();
+  sub->add_option("--refine-shape-prior", options.refinement.shape_prior_weight,
+                  "The refinement's shape prior weight")
+      ->capture_default_str();
 }
 
 Command addFitCommand(CLI::App& app) {

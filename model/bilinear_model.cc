@@ -54,6 +54,10 @@ void ModelState::buildDerived() {
     offset += static_cast<int>(part.basis.cols());
   }
   pose_components = offset;
+  pose_variances.resize(pose_components);
+  for (const Part& part : parts) {
+    pose_variances.segment(part.offset, part.basis.cols()) = part.variances;
+  }
   max_part_rows = 0;
   for (Part& part : parts) {
     part.basis_f = part.basis.cast<float>();
@@ -313,6 +317,113 @@ void ModelState::synthesizeBody(Scratch& ws, const Eigen::VectorXd& x, const Eig
     }
   }
   poisson->solve(ws.maps, ws.poisson, out);
+}
+
+// Central differences of the per-triangle maps, one Poisson solve per column: the solve
+// is affine in the maps (its constant part, the solve of zero maps, is that of
+// disconnected components' fixed centroids), so the solve of a difference of maps less
+// the solve of none is the difference of the meshes. A pose column moves only its part's
+// triangles; a shape column moves all of them.
+void ModelState::vertexJacobian(Scratch& ws, const Eigen::VectorXd& x, const Eigen::VectorXd& y,
+                                const std::vector<int>& shape_columns,
+                                const std::vector<int>& pose_columns, const std::vector<int>& rows,
+                                Eigen::MatrixXd& J) const {
+  const char* who = "BilinearModel::vertexJacobian: ";
+  if (x.size() != shape_basis.cols() || y.size() != pose_components) {
+    throw Error(std::string(who) + std::to_string(x.size()) + " shape and " +
+                std::to_string(y.size()) + " pose coefficients, the model has " +
+                std::to_string(shape_basis.cols()) + " and " + std::to_string(pose_components));
+  }
+  for (int c : shape_columns) {
+    if (c < 0 || c >= shape_basis.cols()) {
+      throw Error(std::string(who) + "shape coefficient " + std::to_string(c) + " out of range");
+    }
+  }
+  for (int c : pose_columns) {
+    if (c < 0 || c >= pose_components) {
+      throw Error(std::string(who) + "pose coefficient " + std::to_string(c) + " out of range");
+    }
+  }
+  const int V = static_cast<int>(template_vertices.rows());
+  for (int r : rows) {
+    if (r < 0 || r >= V)
+      throw Error(std::string(who) + "vertex " + std::to_string(r) + " out of range");
+  }
+  prepare(ws);
+  updateShape(ws, x);
+  const Scratch::CachedShape& shape = ws.cache[ws.current];
+  poseVector(ws, y);
+  const int n = F();
+  if (static_cast<int>(ws.map_differences.size()) != n) ws.map_differences.assign(n, Mat3::Zero());
+  poisson->solve(ws.map_differences, ws.poisson, ws.zero_solution);
+  J.resize(3 * static_cast<Eigen::Index>(rows.size()),
+           static_cast<Eigen::Index>(shape_columns.size() + pose_columns.size()));
+  auto store = [&](Eigen::Index column, double step) {
+    poisson->solve(ws.map_differences, ws.poisson, ws.jacobian_column);
+    const double scale = 1.0 / (2.0 * step);
+    for (size_t r = 0; r < rows.size(); ++r) {
+      for (int d = 0; d < 3; ++d) {
+        J(3 * r + d, column) =
+            scale * (ws.jacobian_column(rows[r], d) - ws.zero_solution(rows[r], d));
+      }
+    }
+  };
+  // Steps of a hundredth of each coefficient's prior deviation: the maps are smooth on that
+  // scale, and the differences stay far above the exponentials' rounding.
+  Mat3 plus, minus;
+  ws.jacobian_plus.resize(n);
+  ws.jacobian_minus.resize(n);
+  if (pose_dims == 9 && !shape_columns.empty()) {
+    if (static_cast<int>(ws.pose_sides.size()) != n) ws.pose_sides.resize(n);
+    for (int k = 0; k < n; ++k) {
+      const double* p = ws.p_vec.data() + pose_dims * k;
+      ws.pose_sides[k].noalias() = fastRotationExp(p[0], p[1], p[2]) * Q(k) * expSym3(p + 3);
+    }
+  }
+  for (size_t j = 0; j < shape_columns.size(); ++j) {
+    const int c = shape_columns[j];
+    const double step = 1e-2 * std::sqrt(std::max(shape_variances(c), 1e-12));
+    ws.shape_plus = shape.s + step * shape_basis.col(c);
+    ws.shape_minus = shape.s - step * shape_basis.col(c);
+    for (int k = 0; k < n; ++k) {
+      setShape(ws.jacobian_plus, k, ws.shape_plus.data() + kShapeDims * k);
+      setShape(ws.jacobian_minus, k, ws.shape_minus.data() + kShapeDims * k);
+      if (pose_dims == 9) {  // A = (R_p Q exp L_p) (the shape's columns): the pose side once
+        ws.map_differences[k].leftCols<2>().noalias() =
+            ws.pose_sides[k] * (ws.jacobian_plus.none_cols[k] - ws.jacobian_minus.none_cols[k]);
+        continue;
+      }
+      const double* p = ws.p_vec.data() + pose_dims * k;
+      composeMap(ws.jacobian_plus, k, p, plus);
+      composeMap(ws.jacobian_minus, k, p, minus);
+      ws.map_differences[k] = plus - minus;
+    }
+    store(static_cast<Eigen::Index>(j), step);
+  }
+  std::fill(ws.map_differences.begin(), ws.map_differences.end(), Mat3::Zero());
+  double p_plus[9], p_minus[9];
+  for (size_t j = 0; j < pose_columns.size(); ++j) {
+    const int c = pose_columns[j];
+    const auto part_it = std::upper_bound(parts.begin(), parts.end(), c,
+                                          [](int v, const Part& part) { return v < part.offset; });
+    const Part& part = *(part_it - 1);
+    const int local = c - part.offset;
+    const double step = 1e-2 * std::sqrt(std::max(pose_variances(c), 1e-12));
+    for (size_t i = 0; i < part.triangles.size(); ++i) {
+      const int k = part.triangles[i];
+      const double* p = ws.p_vec.data() + pose_dims * k;
+      for (int d = 0; d < pose_dims; ++d) {
+        const double delta = step * part.basis(pose_dims * static_cast<Eigen::Index>(i) + d, local);
+        p_plus[d] = p[d] + delta;
+        p_minus[d] = p[d] - delta;
+      }
+      composeMap(shape.state, k, p_plus, plus);
+      composeMap(shape.state, k, p_minus, minus);
+      ws.map_differences[k] = plus - minus;
+    }
+    store(static_cast<Eigen::Index>(shape_columns.size() + j), step);
+    for (int k : part.triangles) ws.map_differences[k].setZero();
+  }
 }
 
 // The body frame of the mesh in ws.R_world for the current shape: G, ws.R_body.
@@ -692,6 +803,24 @@ ShapeCoefficients BilinearModel::meanShape() const {
 const BilinearOptions& BilinearModel::options() const { return impl_->options; }
 const Triangles& BilinearModel::triangles() const { return impl_->triangles; }
 const Eigen::VectorXd& BilinearModel::shapeVariances() const { return impl_->shape_variances; }
+const Eigen::VectorXd& BilinearModel::poseVariances() const { return impl_->pose_variances; }
+
+std::vector<int> BilinearModel::leadingPoseComponents(int per_part) const {
+  std::vector<int> columns;
+  for (const bilinear::ModelState::Part& part : impl_->parts) {
+    const int count = std::min(per_part, static_cast<int>(part.basis.cols()));
+    for (int c = 0; c < count; ++c) columns.push_back(part.offset + c);
+  }
+  return columns;
+}
+
+void BilinearModel::vertexJacobian(const ShapeCoefficients& x, const PoseCoefficients& y,
+                                   const std::vector<int>& shape_columns,
+                                   const std::vector<int>& pose_columns,
+                                   const std::vector<int>& rows, Workspace& workspace,
+                                   Eigen::MatrixXd& J) const {
+  impl_->vertexJacobian(*workspace.scratch_, x.x, y.y, shape_columns, pose_columns, rows, J);
+}
 int BilinearModel::vertexCount() const { return static_cast<int>(impl_->template_vertices.rows()); }
 int BilinearModel::triangleCount() const { return impl_->F(); }
 const Vertices& BilinearModel::templateVertices() const { return impl_->template_vertices; }

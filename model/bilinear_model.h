@@ -189,6 +189,20 @@ class BilinearModel {
                                 Eigen::Isometry3d* world_from_body = nullptr,
                                 const ProjectionOptions& options = kShapeProjectionDefaults) const;
 
+  // The derivative of synthesize's body-frame mesh with respect to chosen coefficients at
+  // (x, y), for chosen vertices: J is 3 #rows x (#shape_columns + #pose_columns), row
+  // 3 r + d the coordinate d of vertex rows[r] (metres per coefficient), the shape
+  // coefficients' columns first. For Gauss-Newton fits in the model's coefficients
+  // (tracker/model_refinement.h). Central differences of the per-triangle maps (a
+  // hundredth of each coefficient's prior deviation) and one Poisson solve per column.
+  // Throws embody::Error on coefficient vectors of the wrong size or an index out of range.
+  void vertexJacobian(const ShapeCoefficients& x, const PoseCoefficients& y,
+                      const std::vector<int>& shape_columns, const std::vector<int>& pose_columns,
+                      const std::vector<int>& rows, Workspace& workspace, Eigen::MatrixXd& J) const;
+  // The indices in y of every part's first `per_part` components (the most varied; all of
+  // a part's when it has fewer): a reduced pose space.
+  std::vector<int> leadingPoseComponents(int per_part) const;
+
   // Adds the shape evidence of `mesh` (any frame: its global rotation is found as in
   // project) in pose y to `evidence` (sized by reset() if empty). The robust weights are
   // taken about shape `x_now` (the current estimate). Same errors as project, and on
@@ -229,6 +243,8 @@ class BilinearModel {
   double shapeExplainedVariance() const;
   // The training subjects' variance of each shape coefficient (Ks; the shape prior's).
   const Eigen::VectorXd& shapeVariances() const;
+  // The training poses' variance of each pose coefficient (y's order; the pose prior's).
+  const Eigen::VectorXd& poseVariances() const;
   double poseExplainedVariance() const;
 
   // Body measurements from the shape coefficients: an affine ridge regressor

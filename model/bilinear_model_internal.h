@@ -68,6 +68,13 @@ struct Scratch {
   Eigen::MatrixXd weighted_basis;
   Eigen::LDLT<Eigen::MatrixXd> normal_ldlt;  // shapeStep's last normal matrix
   bool normal_ready = false;
+  // vertexJacobian's: the shapes either side of a shape coefficient, the maps' central
+  // differences (zero outside the triangles a column moves) and the solve of each.
+  ShapeState jacobian_plus, jacobian_minus;
+  std::vector<Mat3> map_differences;
+  std::vector<Mat3> pose_sides;  // kNone: each triangle's R_p Q exp(L_p)
+  Eigen::VectorXd shape_plus, shape_minus;
+  Vertices jacobian_column, zero_solution;
 };
 
 // A learned or loaded model: immutable once buildDerived() has run (every method below
@@ -111,6 +118,7 @@ struct ModelState {
   Eigen::VectorXd shape_w2, pose_w2;  // squared PCA weights per parameter
   uint64_t id = 0;                    // unique per buildDerived(): a Scratch's cache key
   Eigen::Index max_part_rows = 0;
+  Eigen::VectorXd pose_variances;  // all parts' PCA variances, in y's order
 
   int F() const { return static_cast<int>(triangles.rows()); }
   const Mat3& Q(int k) const { return tmpl->template_rotation[k]; }
@@ -138,6 +146,9 @@ struct ModelState {
   void fitPose(Scratch& ws, const Eigen::VectorXd& p, Eigen::VectorXd& y) const;
   void synthesizeBody(Scratch& ws, const Eigen::VectorXd& x, const Eigen::VectorXd& y,
                       Vertices& out) const;
+  void vertexJacobian(Scratch& ws, const Eigen::VectorXd& x, const Eigen::VectorXd& y,
+                      const std::vector<int>& shape_columns, const std::vector<int>& pose_columns,
+                      const std::vector<int>& rows, Eigen::MatrixXd& J) const;
   Mat3 toBody(Scratch& ws) const;
   void poseStep(Scratch& ws, Eigen::VectorXd& y) const;
   void shapeEstimate(Scratch& ws, const Eigen::VectorXd& y, Eigen::VectorXd& s_est,

@@ -65,54 +65,6 @@ struct ImageState {
 
 }  // namespace
 
-Eigen::Vector3d BodyPoint::evaluate(const Vertices& mesh) const {
-  Eigen::Vector3d p = Eigen::Vector3d::Zero();
-  for (size_t i = 0; i < vertices.size(); ++i) p += weights[i] * mesh.row(vertices[i]).transpose();
-  return p;
-}
-
-BodyPoint bodyPoint(const BilinearModel& model, Marker marker) {
-  const ModelMarkers& anchors = model.markers();
-  int vertex = -1;
-  switch (marker) {
-    case Marker::kHeadTop:
-      vertex = anchors.head_top;
-      break;
-    case Marker::kLeftHand:
-      vertex = anchors.left_hand;
-      break;
-    case Marker::kRightHand:
-      vertex = anchors.right_hand;
-      break;
-    case Marker::kLeftFoot:
-      vertex = anchors.left_foot;
-      break;
-    case Marker::kRightFoot:
-      vertex = anchors.right_foot;
-      break;
-    case Marker::kPelvis:
-      vertex = anchors.pelvis;
-      break;
-    default:
-      break;
-  }
-  BodyPoint point;
-  if (vertex >= 0) {
-    point.vertices = {vertex};
-    point.weights = {1.0};
-    return point;
-  }
-  // COCO's keypoints: the model's regressor, a fixed weighted mean of vertices.
-  const int k =
-      model.hasKeypointRegressor() ? model.keypointIndex(std::string(markerName(marker))) : -1;
-  if (k < 0) return point;
-  for (const auto& [v, w] : model.keypointWeights(k)) {
-    point.vertices.push_back(v);
-    point.weights.push_back(w);
-  }
-  return point;
-}
-
 void ImageFitOptions::Check() const {
   auto require = [](bool ok, const char* what) {
     if (!ok) throw Error(std::string("ImageFitOptions: ") + what);
@@ -133,6 +85,8 @@ void ImageFitOptions::Check() const {
   require(max_lean_deg >= 0 && max_lean_deg <= 90, "max_lean_deg must be within [0, 90]");
   require(floor_weight >= 0 && std::isfinite(floor_weight), "floor_weight must be >= 0");
   require(floor_size_steps >= 0, "floor_size_steps must be >= 0");
+  require(refinement_steps >= 0, "refinement_steps must be >= 0");
+  refinement.Check();
   require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
   require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
   segmentation.Check();
@@ -154,6 +108,7 @@ struct ImageFitter::Impl {
   explicit Impl(const BilinearModel& m)
       : model(m),
         laplace(m.vertexCount(), m.triangles(), keypointVertexSets(m)),
+        refiner(m),
         head_top(bodyPoint(m, Marker::kHeadTop)),
         left_ankle(bodyPoint(m, Marker::kLeftAnkle)),
         right_ankle(bodyPoint(m, Marker::kRightAnkle)),
@@ -190,6 +145,7 @@ struct ImageFitter::Impl {
   const BilinearModel& model;
   BilinearModel::Workspace workspace;
   LaplaceDeformation laplace;
+  ModelRefiner refiner;
   LaplaceConstraints constraints;
   PersonSegmenter segmenter;
   ShapeEvidence evidence;
@@ -235,6 +191,12 @@ struct ImageFitter::Impl {
   std::vector<std::pair<int, int>> edges;  // the topology's, each once
   // fitScore of the current body under the current camera.
   static double score(const ImageState& s);
+  // The refinement in the model's coefficients (ImageFitOptions::refinement_steps), from
+  // the loop's result in `states` and x; records its steps in result.iterations.
+  void refine(std::vector<ImageState>& states, ShapeCoefficients& x, const ImageFitOptions& o,
+              ImageFitResult& result);
+  // The figures of the current bodies and cameras.
+  static void measure(const std::vector<ImageState>& states, ImageFitIteration& record);
   // The current body under the current camera: its footprint, ICP pairs, where it puts
   // the markers, and the IoU. Run once after each change of the body or the camera.
   void match(ImageState& s, const ImageFitOptions& o);
@@ -578,6 +540,74 @@ void ImageFitter::Impl::holdHeight(double height_m) {
   evidence.vector += w * (height_m - height_at_mean) * height_gradient;
 }
 
+void ImageFitter::Impl::measure(const std::vector<ImageState>& states, ImageFitIteration& record) {
+  double marker_sq = 0, silhouette_sq = 0, iou_sum = 0;
+  int marker_n = 0, silhouette_n = 0;
+  for (const ImageState& s : states) {
+    for (const SilhouetteCorrespondence& pair : s.pairs) {
+      silhouette_sq += pair.signed_distance_px * pair.signed_distance_px;
+      ++silhouette_n;
+    }
+    for (const FittedMarker& fm : s.out.markers) {
+      marker_sq += (fm.fitted_px - fm.given_px).squaredNorm();
+      ++marker_n;
+    }
+    iou_sum += s.out.iou;
+  }
+  record.marker_rms_px = marker_n ? std::sqrt(marker_sq / marker_n) : 0.0;
+  record.silhouette_rms_px = silhouette_n ? std::sqrt(silhouette_sq / silhouette_n) : 0.0;
+  record.iou = states.empty() ? 0.0 : iou_sum / states.size();
+  record.score = 0;
+  for (const ImageState& s : states) record.score += score(s) / states.size();
+}
+
+void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficients& x,
+                               const ImageFitOptions& o, ImageFitResult& result) {
+  ModelRefinementOptions ro = o.refinement;
+  ro.floor_contact_vertices = o.floor_contact_vertices;
+  std::optional<double> height;
+  if (o.scale == ScaleReference::kPersonHeight) height = o.person_height_m;
+  std::vector<RefinementImage> views(states.size());
+  for (int step = 0; step < o.refinement_steps; ++step) {
+    const auto start = Clock::now();
+    for (size_t i = 0; i < states.size(); ++i) {
+      ImageState& s = states[i];
+      if (!s.matched) match(s, o);
+      RefinementImage& v = views[i];
+      v.camera = &s.out.camera;
+      v.markers = &s.markers;
+      v.points = &s.points;
+      v.pairs = o.use_silhouette ? &s.pairs : nullptr;
+      v.floor.reset();
+      if (s.up_in_world && s.out.camera.isPerspective()) {
+        const Eigen::Vector3d centre = s.out.camera.cam_from_world.inverse().translation();
+        v.floor = RefinementImage::Floor{centre - s.input->floor->camera_height_m * *s.up_in_world,
+                                         *s.up_in_world};
+      }
+      v.y = &s.out.y;
+      v.world_from_body = &s.out.world_from_body;
+    }
+    const RefinementStep done = refiner.step(views, x, ro, height);
+    if (!done.accepted) break;
+    ImageFitIteration record;
+    for (ImageState& s : states) {
+      std::swap(s.body, s.body_previous);
+      model.synthesize(x, s.out.y, workspace, s.body);
+      record.change_m = std::max(record.change_m, meanDisplacement(s.body, s.body_previous));
+      model.synthesize(x, s.out.y, s.out.world_from_body, workspace, s.out.mesh);
+      match(s, o);
+      updateCamera(s, true, o);
+      match(s, o);
+    }
+    measure(states, record);
+    record.perspective = states.front().out.camera.isPerspective();
+    record.refinement = true;
+    record.seconds = secondsSince(start);
+    result.iterations.push_back(record);
+    if (record.change_m < o.convergence_m) break;
+  }
+}
+
 ImageFitter::ImageFitter(const BilinearModel& model) : impl_(std::make_unique<Impl>(model)) {}
 ImageFitter::~ImageFitter() = default;
 
@@ -718,30 +748,13 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
       }
     }
     // The figures of the new bodies and cameras (what the next iteration starts from).
-    double marker_sq = 0, silhouette_sq = 0, iou_sum = 0;
-    int marker_n = 0, silhouette_n = 0;
-    for (const ImageState& s : states) {
-      for (const SilhouetteCorrespondence& pair : s.pairs) {
-        silhouette_sq += pair.signed_distance_px * pair.signed_distance_px;
-        ++silhouette_n;
-      }
-      for (const FittedMarker& fm : s.out.markers) {
-        marker_sq += (fm.fitted_px - fm.given_px).squaredNorm();
-        ++marker_n;
-      }
-      iou_sum += s.out.iou;
-    }
-    record.marker_rms_px = marker_n ? std::sqrt(marker_sq / marker_n) : 0.0;
-    record.silhouette_rms_px = silhouette_n ? std::sqrt(silhouette_sq / silhouette_n) : 0.0;
-    record.iou = iou_sum / states.size();
+    Impl::measure(states, record);
     record.perspective = perspective_now;
     // Alternating steps may wander off (a clothed silhouette pulling the body one way, the
     // markers another): the fit keeps its best iteration by the same score as the start's,
     // and stops when it has fallen far below it.
     const bool reportable =
         perspective_now || options.orthographic_iterations >= options.max_iterations;
-    record.score = 0;
-    for (const ImageState& s : states) record.score += m.score(s) / states.size();
     record.seconds = secondsSince(iteration_start);
     result.iterations.push_back(record);
     if (progress) progress(it + 1, options.max_iterations);
@@ -761,7 +774,17 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
   if (result.kept_iteration >= 0 &&
       result.kept_iteration + 1 < static_cast<int>(result.iterations.size())) {
     result.x = best_x;
-    for (ImageState& s : states) s.out = std::move(s.best);
+    for (ImageState& s : states) {
+      s.out = std::move(s.best);
+      s.matched = false;
+    }
+  }
+  bool intrinsics_known = true;
+  for (const FitImage& image : images) intrinsics_known = intrinsics_known && image.K.has_value();
+  if (options.refinement_steps > 0 && result.kept_iteration >= 0 &&
+      states.front().out.camera.isPerspective() &&
+      (intrinsics_known || options.refine_unknown_intrinsics)) {
+    m.refine(states, result.x, options, result);
   }
   for (ImageState& s : states) result.images.push_back(std::move(s.out));
   model.synthesize(result.x, model.restPose(), m.workspace, result.rest_mesh);

@@ -24,11 +24,13 @@
 #include "core/body_measurements.h"
 #include "core/mesh.h"
 #include "model/bilinear_model.h"
+#include "tracker/body_point.h"
 #include "tracker/camera_calibration.h"
 #include "tracker/fit_input.h"
 #include "tracker/image_camera.h"
 #include "tracker/laplace_deformation.h"
 #include "tracker/markers.h"
+#include "tracker/model_refinement.h"
 #include "tracker/model_silhouette.h"
 #include "tracker/person_segmentation.h"
 #include "tracker/silhouette.h"
@@ -104,6 +106,15 @@ struct ImageFitOptions {
   bool keep_size = true;
   // The shape prior (BilinearModel::solveShape): 0 none.
   double shape_prior_weight = 1e-4;
+  // After the loop (perspective fits): up to this many steps of the refinement in the
+  // model's own coefficients (tracker/model_refinement.h) on the image residuals, each
+  // camera refitted after each step; 0 none. It runs when every image's intrinsics are
+  // known, or with refine_unknown_intrinsics: the refinement holds each camera while it
+  // moves the body, and where the focal length is refitted between its steps the two
+  // trade size (docs/image-fit.md: the stature drifts up by about 3 cm on the floor).
+  int refinement_steps = 6;
+  bool refine_unknown_intrinsics = false;
+  ModelRefinementOptions refinement;
   LaplaceDeformationOptions laplace;
   CorrespondenceOptions correspondences;
   ModelSilhouetteOptions model_silhouette;
@@ -134,6 +145,7 @@ struct ImageFitIteration {
   // Mean over images of the IoU with the mask (0 without one) less twice the markers' RMS
   // error relative to the markers' extent in the image.
   double score = 0;
+  bool refinement = false;  // a step of the refinement in the model's coefficients
   double seconds = 0;
 };
 
@@ -167,18 +179,6 @@ struct ImageFitResult {
   ScaleReference scale = ScaleReference::kNone;  // the reference that fixed the size
   double seconds = 0;
 };
-
-// The body point a marker names, as a weighted mean of mesh vertices: the model's anchor
-// vertex (model/bilinear_model.h ModelMarkers) for head_top, hands, feet and pelvis; the
-// model's keypoint regressor for COCO's keypoints. Empty when the model cannot place it
-// (a model file without a regressor).
-struct BodyPoint {
-  std::vector<int> vertices;
-  std::vector<double> weights;  // >= 0, sum 1
-  bool empty() const { return vertices.empty(); }
-  Eigen::Vector3d evaluate(const Vertices& mesh) const;
-};
-BodyPoint bodyPoint(const BilinearModel& model, Marker marker);
 
 // Reusable fitter for one model: the Laplace deformation's symbolic factorisation and
 // every buffer are made once and kept across fits (same topology).

@@ -512,6 +512,61 @@ TEST(BilinearModelTest, SynthesizeAllocatesNothingAfterTheFirstCall) {
   EXPECT_TRUE(out.allFinite());
 }
 
+// The vertex Jacobian against central differences of synthesis itself, at a posed body
+// of a training subject, for shape and pose columns (a leading and a minor pose
+// component, and the parts they move), with the errors of a wrong column checked too.
+TEST(BilinearModelTest, VertexJacobianMatchesDifferencesOfSynthesis) {
+  BilinearModel::Workspace ws;
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const BilinearModel& model = w.model;
+  ShapeCoefficients x;
+  PoseCoefficients y;
+  model.project(w.db.meshes[3][5], ws, x, y);
+  const std::vector<int> leading = model.leadingPoseComponents(2);
+  ASSERT_EQ(static_cast<int>(leading.size()), 2 * model.partCount());
+  const std::vector<int> shape_columns{0, model.shapeComponentCount() - 1};
+  const std::vector<int> pose_columns{leading[0], leading[9], model.poseComponentCount() - 1};
+  std::vector<int> rows;
+  for (int v = 0; v < model.vertexCount(); v += 37) rows.push_back(v);
+  Eigen::MatrixXd J;
+  model.vertexJacobian(x, y, shape_columns, pose_columns, rows, ws, J);
+  ASSERT_EQ(J.rows(), 3 * static_cast<Eigen::Index>(rows.size()));
+  ASSERT_EQ(J.cols(), 5);
+  Vertices plus, minus;
+  for (int j = 0; j < 5; ++j) {
+    ShapeCoefficients xp = x, xm = x;
+    PoseCoefficients yp = y, ym = y;
+    double step;
+    if (j < 2) {
+      step = 0.05 * std::sqrt(model.shapeVariances()(shape_columns[j]));
+      xp.x(shape_columns[j]) += step;
+      xm.x(shape_columns[j]) -= step;
+    } else {
+      const int c = pose_columns[j - 2];
+      step = 0.05 * std::sqrt(model.poseVariances()(c));
+      yp.y(c) += step;
+      ym.y(c) -= step;
+    }
+    model.synthesize(xp, yp, ws, plus);
+    model.synthesize(xm, ym, ws, minus);
+    Eigen::VectorXd difference(J.rows());
+    for (size_t r = 0; r < rows.size(); ++r) {
+      difference.segment<3>(3 * r) =
+          (plus.row(rows[r]) - minus.row(rows[r])).transpose() / (2 * step);
+    }
+    SCOPED_TRACE("column " + std::to_string(j));
+    EXPECT_GT(difference.norm(), 1e-4);  // the coefficient moves the body
+    EXPECT_LT((J.col(j) - difference).norm(), 0.02 * difference.norm());
+  }
+  EXPECT_THROW(model.vertexJacobian(x, y, {model.shapeComponentCount()}, {}, rows, ws, J), Error);
+  EXPECT_THROW(model.vertexJacobian(x, y, {}, {-1}, rows, ws, J), Error);
+  EXPECT_THROW(model.vertexJacobian(x, y, {}, {}, {model.vertexCount()}, ws, J), Error);
+  EXPECT_THROW(
+      model.vertexJacobian(x, PoseCoefficients{Eigen::VectorXd::Zero(3)}, {}, {0}, {0}, ws, J),
+      Error);
+}
+
 // The last two shapes stay cached: synthesising or projecting another body in between
 // leaves a known body's synthesis bit-identical (and a stale cache would not be).
 TEST(BilinearModelTest, TwoBodiesAlternateWithoutStaleShapes) {

@@ -1,0 +1,96 @@
+// A fit's refinement in the model's own coefficients: Levenberg-Marquardt steps on the
+// image residuals themselves (markers' reprojection, the silhouette pairs' distance along
+// the image normal, the floor under the feet), over each image's global rotation and
+// translation and reduced pose, and the shape shared by all images, with the model's
+// Gaussian priors. The paper's loop (tracker/image_fit.h) fits a free mesh to the image
+// and then projects it onto the model, which loses part of the fit (its least squares
+// are in per-triangle rotations and stretches, not in pixels); this minimises the image
+// error of the model's own bodies. The Jacobian of the vertices comes from the model
+// (BilinearModel::vertexJacobian), so a step costs one Poisson solve per coefficient.
+// Cameras are held fixed in a step (refit them between steps). Metres; pixels and
+// cameras in OpenCV's convention (tracker/image_camera.h).
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "model/bilinear_model.h"
+#include "tracker/body_point.h"
+#include "tracker/image_camera.h"
+#include "tracker/markers.h"
+#include "tracker/silhouette_correspondences.h"
+
+namespace embody {
+
+struct ModelRefinementOptions {
+  // The coefficients refined: every part's leading pose components, the leading shape
+  // components (0: the shape is held).
+  int pose_components_per_part = 3;
+  int shape_components = 20;
+  double marker_sigma_px = 3.0;  // a marker's residual in units of this, times its confidence
+  // The silhouette pairs' summed weight, as a multiple of the markers' summed confidence
+  // (an outline is known to a pixel or so, a marker to a few).
+  double silhouette_weight = 5.0;
+  // A pair where the body lies inside the image silhouette weighs this fraction of one
+  // where it pokes out: clothes and hair only ever make a silhouette larger, and at 0
+  // nothing but the prior would keep the body from shrinking inside them (1: symmetric,
+  // for a silhouette that is the body's).
+  double silhouette_inside_weight = 0.1;
+  // Priors: a coefficient one prior deviation from the mean costs this many squared
+  // marker sigmas (the shape's is weak: the mean shape's stature is not the person's).
+  double pose_prior_weight = 1.0;
+  double shape_prior_weight = 0.1;
+  // The floor (RefinementImage::floor): the mean of the contact vertices' squared
+  // distances to its plane in units of floor_sigma_m weighs as much as all markers.
+  double floor_sigma_m = 0.01;
+  int floor_contact_vertices = 12;
+  double height_sigma_m = 0.002;  // a person's given stature: the regressed one's
+  int max_tries = 5;              // damping increases before a step gives up
+  void Check() const;             // throws embody::Error naming the first bad field
+};
+
+// One image's evidence, and its coefficients that a step updates.
+struct RefinementImage {
+  const ImageCamera* camera = nullptr;  // held fixed
+  const std::vector<ImageMarker>* markers = nullptr;
+  const std::vector<BodyPoint>* points = nullptr;                // one per marker
+  const std::vector<SilhouetteCorrespondence>* pairs = nullptr;  // none: markers only
+  struct Floor {
+    Eigen::Vector3d point = Eigen::Vector3d::Zero();
+    Eigen::Vector3d up = Eigen::Vector3d::UnitY();  // unit, world frame
+  };
+  std::optional<Floor> floor;  // the plane the body's lowest vertices stand on
+  PoseCoefficients* y = nullptr;
+  Eigen::Isometry3d* world_from_body = nullptr;
+};
+
+struct RefinementStep {
+  // The weighted squared residuals and priors (squared marker sigmas) before and after.
+  double cost_before = 0, cost_after = 0;
+  bool accepted = false;  // the step lowered the cost (else nothing changed)
+  int tries = 0;          // damped solves tried
+};
+
+class ModelRefiner {
+ public:
+  explicit ModelRefiner(const BilinearModel& model);
+  ~ModelRefiner();
+
+  // One damped Gauss-Newton step on every image at once (their shape x is shared), the
+  // silhouette pairs held as given. With person_height_m the regressed stature is held
+  // there. Updates x and each image's y and world_from_body when the cost falls. Throws
+  // embody::Error on bad options, an image without camera, markers, points or
+  // coefficients, or a person height without the model's measurement regressor.
+  RefinementStep step(std::vector<RefinementImage>& images, ShapeCoefficients& x,
+                      const ModelRefinementOptions& options,
+                      std::optional<double> person_height_m = {});
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace embody
