@@ -129,11 +129,8 @@ void addImageFitOptions(CLI::App* sub, ImageFitOptions& options) {
                   "The focal prior's s.d. of log f")
       ->capture_default_str();
   sub->add_option("--refinement-steps", options.refinement_steps,
-                  "Steps of the refinement in the model's coefficients after the loop (0: none; "
-                  "with known intrinsics only, unless --refine-unknown-intrinsics)")
+                  "Steps of the refinement in the model's coefficients after the loop (0: none)")
       ->capture_default_str();
-  sub->add_flag("--refine-unknown-intrinsics", options.refine_unknown_intrinsics,
-                "Refine in the model's coefficients when the focal length is unknown too");
   sub->add_option("--refine-inside-weight", options.refinement.silhouette_inside_weight,
                   "The refinement's weight of pairs where the body lies inside the silhouette")
       ->capture_default_str();

@@ -565,6 +565,7 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
                                const ImageFitOptions& o, ImageFitResult& result) {
   ModelRefinementOptions ro = o.refinement;
   ro.floor_contact_vertices = o.floor_contact_vertices;
+  ro.silhouette_inside_weight = std::max(ro.silhouette_inside_weight, o.silhouette_inside_weight);
   std::optional<double> height;
   if (o.scale == ScaleReference::kPersonHeight) height = o.person_height_m;
   std::vector<RefinementImage> views(states.size());
@@ -586,6 +587,11 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
       }
       v.y = &s.out.y;
       v.world_from_body = &s.out.world_from_body;
+      v.refine_focal = !s.input->K;
+      v.focal_prior_px = o.perspective.focal_prior_35mm > 0
+                             ? focalPxFrom35mm(o.perspective.focal_prior_35mm, s.out.camera.width)
+                             : 0.0;
+      v.focal_prior_log_sd = o.perspective.focal_prior_log_sd;
     }
     const RefinementStep done = refiner.step(views, x, ro, height);
     if (!done.accepted) break;
@@ -596,8 +602,12 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
       record.change_m = std::max(record.change_m, meanDisplacement(s.body, s.body_previous));
       model.synthesize(x, s.out.y, s.out.world_from_body, workspace, s.out.mesh);
       match(s, o);
-      updateCamera(s, true, o);
-      match(s, o);
+      if (s.out.floor) {
+        const Eigen::Vector3d centre = s.out.camera.cam_from_world.inverse().translation();
+        s.out.floor_gap_m = s.up_in_world->dot(centre - lowestPoint(s.out.mesh, *s.up_in_world,
+                                                                    o.floor_contact_vertices)) -
+                            s.out.floor->camera_height_m;
+      }
     }
     measure(states, record);
     record.perspective = states.front().out.camera.isPerspective();
@@ -629,8 +639,11 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
       (options.scale == ScaleReference::kFloor || options.scale == ScaleReference::kCameraHeight)) {
     markers_only.orthographic_iterations = markers_only.max_iterations - 1;
   }
+  markers_only.refinement_steps = 0;
   ImageFitResult result = fitOnce(images, markers_only, {});
   std::vector<FitImage> segmented = images;
+  ImageFitOptions seeding = options;  // the rounds before the last only seed GrabCut
+  seeding.refinement_steps = 0;
   cv::Mat footprint;
   for (int round = 0; round < options.segmentation_rounds; ++round) {
     for (size_t i = 0; i < images.size(); ++i) {
@@ -646,8 +659,8 @@ ImageFitResult ImageFitter::fit(const std::vector<FitImage>& images, const Image
       }
       segmented[i].mask = mask;
     }
-    result =
-        fitOnce(segmented, options, round + 1 == options.segmentation_rounds ? progress : nullptr);
+    const bool last = round + 1 == options.segmentation_rounds;
+    result = fitOnce(segmented, last ? options : seeding, last ? progress : nullptr);
   }
   for (size_t i = 0; i < images.size(); ++i) {
     if (images[i].mask.empty()) result.images[i].segmentation = segmented[i].mask;
@@ -779,11 +792,8 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
       s.matched = false;
     }
   }
-  bool intrinsics_known = true;
-  for (const FitImage& image : images) intrinsics_known = intrinsics_known && image.K.has_value();
   if (options.refinement_steps > 0 && result.kept_iteration >= 0 &&
-      states.front().out.camera.isPerspective() &&
-      (intrinsics_known || options.refine_unknown_intrinsics)) {
+      states.front().out.camera.isPerspective()) {
     m.refine(states, result.x, options, result);
   }
   for (ImageState& s : states) result.images.push_back(std::move(s.out));

@@ -107,13 +107,11 @@ struct ImageFitOptions {
   // The shape prior (BilinearModel::solveShape): 0 none.
   double shape_prior_weight = 1e-4;
   // After the loop (perspective fits): up to this many steps of the refinement in the
-  // model's own coefficients (tracker/model_refinement.h) on the image residuals, each
-  // camera refitted after each step; 0 none. It runs when every image's intrinsics are
-  // known, or with refine_unknown_intrinsics: the refinement holds each camera while it
-  // moves the body, and where the focal length is refitted between its steps the two
-  // trade size (docs/image-fit.md: the stature drifts up by about 3 cm on the floor).
+  // model's own coefficients (tracker/model_refinement.h) on the image residuals, with
+  // each unknown focal length (under the focal prior below); 0 none. Automatic
+  // segmentation refines only its last round's fit. The refinement's floor contacts are
+  // floor_contact_vertices, and its inside weight at least silhouette_inside_weight.
   int refinement_steps = 6;
-  bool refine_unknown_intrinsics = false;
   ModelRefinementOptions refinement;
   LaplaceDeformationOptions laplace;
   CorrespondenceOptions correspondences;
@@ -171,8 +169,10 @@ struct ImageFitResult {
   std::vector<FittedImage> images;
   std::vector<ImageFitIteration> iterations;
   bool converged = false;
-  // The iteration whose shape, poses and cameras are reported: the best-scoring one with
-  // the cameras asked for (perspective unless orthographic only); -1 if none.
+  // The loop's iteration whose shape, poses and cameras are kept: the best-scoring one
+  // with the cameras asked for (perspective unless orthographic only); -1 if none. The
+  // refinement starts from it; what is reported is its last step when it ran
+  // (iterations.back().refinement), else this iteration.
   int kept_iteration = -1;
   Vertices rest_mesh;                            // shape x in the rest pose, body frame
   std::optional<BodyMeasurements> measurements;  // from x, when the model has a regressor

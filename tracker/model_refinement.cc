@@ -48,6 +48,9 @@ void ModelRefinementOptions::Check() const {
 
 struct ModelRefiner::Impl {
   explicit Impl(const BilinearModel& m) : model(m) {}
+  // Each image's local parameters: rotation vector, translation, log of the focal
+  // length's scale, then the shape and pose columns.
+  static constexpr int kRigid = 7;
 
   const BilinearModel& model;
   BilinearModel::Workspace workspace;
@@ -75,7 +78,7 @@ struct ModelRefiner::Impl {
 
   int ns() const { return static_cast<int>(shape_columns.size()); }
   int np() const { return static_cast<int>(pose_columns.size()); }
-  int localCount() const { return 6 + ns() + np(); }
+  int localCount() const { return kRigid + ns() + np(); }
 
   void select(const ModelRefinementOptions& o) {
     if (o.pose_components_per_part == selected_per_part && o.shape_components == selected_shape)
@@ -150,6 +153,7 @@ struct ModelRefiner::Impl {
     dX.setZero();
     dX.leftCols<3>() = -skew(X - world_from_body.translation());
     dX.middleCols<3>(3).setIdentity();
+    dX.col(6).setZero();  // the focal length moves pixels, not points
     for (size_t i = 0; i < vertices.size(); ++i) {
       const int row = l.row_of[vertices[i]];
       dX.rightCols(ns() + np()).noalias() +=
@@ -159,9 +163,9 @@ struct ModelRefiner::Impl {
   }
 
   // The image's weighted residuals into l.r (and rows into l.A); returns their squared sum.
-  double residuals(const RefinementImage& im, const ModelRefinementOptions& o, Linear& l,
+  double residuals(const RefinementImage& im, const ImageCamera& camera,
+                   const ModelRefinementOptions& o, Linear& l,
                    const Eigen::Isometry3d& world_from_body, bool jacobian) {
-    const ImageCamera& camera = *im.camera;
     const int pairs = im.pairs ? static_cast<int>(im.pairs->size()) : 0;
     const int count =
         2 * static_cast<int>(im.markers->size()) + pairs + static_cast<int>(l.contact.size());
@@ -175,8 +179,12 @@ struct ModelRefiner::Impl {
       const BodyPoint& p = (*im.points)[i];
       const Eigen::Vector3d X = point(p.vertices, p.weights.data(), world_from_body, l, jacobian);
       const double s = std::sqrt(m.confidence) / o.marker_sigma_px;
-      l.r.segment<2>(row) = s * (camera.project(X) - m.pixel);
-      if (jacobian) l.A.middleRows<2>(row).noalias() = s * camera.projectionJacobian(X) * dX;
+      const Eigen::Vector2d pixel = camera.project(X);
+      l.r.segment<2>(row) = s * (pixel - m.pixel);
+      if (jacobian) {
+        l.A.middleRows<2>(row).noalias() = s * camera.projectionJacobian(X) * dX;
+        if (im.refine_focal) l.A.block<2, 1>(row, 6) = s * (pixel - principal(camera));
+      }
       row += 2;
     }
     if (pairs) {
@@ -187,13 +195,15 @@ struct ModelRefiner::Impl {
       for (const SilhouetteCorrespondence& pair : *im.pairs) {
         one[0] = pair.vertex;
         const Eigen::Vector3d X = point(one, nullptr, world_from_body, l, jacobian);
-        const double d = pair.image_normal.dot(camera.project(X) - pair.image_px);
+        const Eigen::Vector2d pixel = camera.project(X);
+        const double d = pair.image_normal.dot(pixel - pair.image_px);
         const double w = scale * pair.weight * (d < 0 ? o.silhouette_inside_weight : 1.0);
         const double s = std::sqrt(w) / o.marker_sigma_px;
         l.r(row) = s * d;
         if (jacobian) {
           l.A.row(row).noalias() =
               s * (pair.image_normal.transpose() * camera.projectionJacobian(X)) * dX;
+          if (im.refine_focal) l.A(row, 6) = s * pair.image_normal.dot(pixel - principal(camera));
         }
         ++row;
       }
@@ -211,6 +221,26 @@ struct ModelRefiner::Impl {
       }
     }
     return l.r.squaredNorm();
+  }
+
+  static Eigen::Vector2d principal(const ImageCamera& camera) {
+    return camera.isPerspective() ? Eigen::Vector2d(camera.K(0, 2), camera.K(1, 2))
+                                  : camera.principal_px;
+  }
+  // The focal prior's cost of a camera.
+  static double focalCost(const RefinementImage& im, const ImageCamera& camera,
+                          const ModelRefinementOptions& o, double marker_total) {
+    if (!im.refine_focal || !(im.focal_prior_px > 0)) return 0.0;
+    const double z = std::log(camera.K(0, 0) / im.focal_prior_px) / im.focal_prior_log_sd;
+    return o.focal_prior_weight * marker_total * z * z;
+  }
+  static ImageCamera scaledFocal(const ImageCamera& camera, double log_scale) {
+    ImageCamera out = camera;
+    const double s = std::exp(log_scale);
+    out.K(0, 0) *= s;
+    out.K(0, 1) *= s;
+    out.K(1, 1) *= s;
+    return out;
   }
 
   // The priors' and the stature's cost at (x, ys).
@@ -249,6 +279,14 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
       throw Error("ModelRefiner::step: image " + std::to_string(i) +
                   " lacks its camera, markers, their body points or its coefficients");
     }
+    if (im.refine_focal && !im.camera->isPerspective()) {
+      throw Error("ModelRefiner::step: image " + std::to_string(i) +
+                  ": an orthographic camera has no focal length to refine");
+    }
+    if (im.refine_focal && im.focal_prior_px > 0 && !(im.focal_prior_log_sd > 0)) {
+      throw Error("ModelRefiner::step: image " + std::to_string(i) +
+                  ": the focal prior's focal_prior_log_sd must be > 0");
+    }
   }
   if (person_height_m) {
     if (!model.hasMeasurementRegressor()) {
@@ -257,9 +295,11 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
     m.heightGradient();
   }
   m.select(o);
+  constexpr int kRigid = Impl::kRigid;
   const int ns = m.ns(), np = m.np(), nl = m.localCount();
   const int I = static_cast<int>(images.size());
-  const int n = ns + I * (6 + np);
+  const int n = ns + I * (kRigid + np);
+  auto offset = [&](int i) { return ns + i * (kRigid + np); };
   m.linear.resize(images.size());
   m.H.setZero(n, n);
   m.g.setZero(n);
@@ -274,15 +314,17 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
     m.chooseContacts(im, o, l);
     m.chooseRows(im, l);
     model.vertexJacobian(x, *im.y, m.shape_columns, m.pose_columns, l.rows, m.workspace, l.Jv);
-    result.cost_before += m.residuals(im, o, l, *im.world_from_body, true);
+    result.cost_before += m.residuals(im, *im.camera, o, l, *im.world_from_body, true);
     marker_total += l.marker_total;
     ys.push_back(im.y);
     // Scatter the image's normal equations: its own block, and the shared shape's.
     const Eigen::MatrixXd AtA = l.A.transpose() * l.A;
     const Eigen::VectorXd Atr = l.A.transpose() * l.r;
-    const int off = ns + i * (6 + np);
+    const int off = offset(i);
     auto global = [&](int local) {
-      return local < 6 ? off + local : (local < 6 + ns ? local - 6 : off + 6 + (local - 6 - ns));
+      return local < kRigid
+                 ? off + local
+                 : (local < kRigid + ns ? local - kRigid : off + kRigid + (local - kRigid - ns));
     };
     for (int a = 0; a < nl; ++a) {
       m.g(global(a)) += Atr(a);
@@ -300,12 +342,22 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
   }
   const Eigen::VectorXd& pv = model.poseVariances();
   for (int i = 0; i < I; ++i) {
-    const int off = ns + i * (6 + np) + 6;
+    const RefinementImage& im = images[i];
+    const int off = offset(i);
     for (int j = 0; j < np; ++j) {
       const int c = m.pose_columns[j];
       const double w = o.pose_prior_weight / std::max(pv(c), 1e-12);
-      m.H(off + j, off + j) += w;
-      m.g(off + j) += w * images[i].y->y(c);
+      m.H(off + kRigid + j, off + kRigid + j) += w;
+      m.g(off + kRigid + j) += w * im.y->y(c);
+    }
+    result.cost_before += Impl::focalCost(im, *im.camera, o, marker_total);
+    if (!im.refine_focal) {
+      m.H(off + 6, off + 6) += 1.0;  // its column is zero: the step leaves it at 0
+    } else if (im.focal_prior_px > 0) {
+      const double w =
+          o.focal_prior_weight * marker_total / (im.focal_prior_log_sd * im.focal_prior_log_sd);
+      m.H(off + 6, off + 6) += w;
+      m.g(off + 6) += w * std::log(im.camera->K(0, 0) / im.focal_prior_px);
     }
   }
   if (person_height_m) {
@@ -322,6 +374,7 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
   ShapeCoefficients x_try;
   std::vector<PoseCoefficients> y_try(images.size());
   std::vector<Eigen::Isometry3d> g_try(images.size());
+  std::vector<ImageCamera> camera_try(images.size());
   for (int t = 0; t < o.max_tries; ++t, lambda *= 10) {
     result.tries = t + 1;
     Eigen::MatrixXd damped = m.H;
@@ -334,15 +387,18 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
     std::vector<const PoseCoefficients*> ys_try;
     for (int i = 0; i < I; ++i) {
       const RefinementImage& im = images[i];
-      const int off = ns + i * (6 + np);
+      const int off = offset(i);
       y_try[i] = *im.y;
-      for (int j = 0; j < np; ++j) y_try[i].y(m.pose_columns[j]) += m.delta(off + 6 + j);
+      for (int j = 0; j < np; ++j) y_try[i].y(m.pose_columns[j]) += m.delta(off + kRigid + j);
       g_try[i] = *im.world_from_body;
       g_try[i].linear() = rotationOf(m.delta.segment<3>(off)) * im.world_from_body->linear();
       g_try[i].translation() += m.delta.segment<3>(off + 3);
+      camera_try[i] =
+          im.refine_focal ? Impl::scaledFocal(*im.camera, m.delta(off + 6)) : *im.camera;
       Impl::Linear& l = m.linear[i];
       m.pose(im, x_try, y_try[i], g_try[i], l);
-      cost += m.residuals(im, o, l, g_try[i], false);
+      cost += m.residuals(im, camera_try[i], o, l, g_try[i], false);
+      cost += Impl::focalCost(im, camera_try[i], o, marker_total);
       ys_try.push_back(&y_try[i]);
     }
     cost += m.priorCost(x_try, ys_try, o, person_height_m, marker_total);
@@ -353,6 +409,7 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
       for (int i = 0; i < I; ++i) {
         *images[i].y = y_try[i];
         *images[i].world_from_body = g_try[i];
+        *images[i].camera = camera_try[i];
       }
       return result;
     }

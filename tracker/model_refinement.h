@@ -7,8 +7,10 @@
 // are in per-triangle rotations and stretches, not in pixels); this minimises the image
 // error of the model's own bodies. The Jacobian of the vertices comes from the model
 // (BilinearModel::vertexJacobian), so a step costs one Poisson solve per coefficient.
-// Cameras are held fixed in a step (refit them between steps). Metres; pixels and
-// cameras in OpenCV's convention (tracker/image_camera.h).
+// Each camera's pose is held (the body's rigid motion stands for it), its focal length
+// optionally refined with the body, so that the two no longer trade size between
+// separate fits. Metres; pixels and cameras in OpenCV's convention
+// (tracker/image_camera.h).
 #pragma once
 
 #include <Eigen/Core>
@@ -48,13 +50,23 @@ struct ModelRefinementOptions {
   double floor_sigma_m = 0.01;
   int floor_contact_vertices = 12;
   double height_sigma_m = 0.002;  // a person's given stature: the regressed one's
-  int max_tries = 5;              // damping increases before a step gives up
-  void Check() const;             // throws embody::Error naming the first bad field
+  // RefinementImage::focal_prior_px: ((log f - log f0) / sd)^2 weighs this multiple of the
+  // markers' summed confidence.
+  double focal_prior_weight = 0.5;
+  int max_tries = 5;   // damping increases before a step gives up
+  void Check() const;  // throws embody::Error naming the first bad field
 };
 
 // One image's evidence, and its coefficients that a step updates.
 struct RefinementImage {
-  const ImageCamera* camera = nullptr;  // held fixed
+  // Perspective (or orthographic with refine_focal false). Its pose is held: the body's
+  // rigid motion stands for it.
+  ImageCamera* camera = nullptr;
+  // Refine the focal length too (fx, fy and the skew scaled together about the principal
+  // point), with a log-normal prior about focal_prior_px (0: none) of s.d.
+  // focal_prior_log_sd.
+  bool refine_focal = false;
+  double focal_prior_px = 0, focal_prior_log_sd = 0.5;
   const std::vector<ImageMarker>* markers = nullptr;
   const std::vector<BodyPoint>* points = nullptr;                // one per marker
   const std::vector<SilhouetteCorrespondence>* pairs = nullptr;  // none: markers only

@@ -73,12 +73,16 @@ TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
   ASSERT_LT(result.kept_iteration, static_cast<int>(result.iterations.size()));
   const ImageFitIteration& kept = result.iterations[result.kept_iteration];
   EXPECT_TRUE(kept.perspective);
-  EXPECT_DOUBLE_EQ(fitted.iou, kept.iou);
+  EXPECT_FALSE(kept.refinement);
   for (const ImageFitIteration& it : result.iterations) {
-    if (it.perspective) {
+    if (it.perspective && !it.refinement) {
       EXPECT_LE(it.score, kept.score);
     }
   }
+  // The refinement starts from it and ends where the fit is reported.
+  ASSERT_TRUE(result.iterations.back().refinement);
+  EXPECT_DOUBLE_EQ(fitted.iou, result.iterations.back().iou);
+  EXPECT_GT(fitted.iou, kept.iou - 0.01);
 }
 
 // With the person's stature given, the size is no longer the prior's: the fitted stature
@@ -159,8 +163,7 @@ TEST(ImageFitTest, TheFloorFixesTheSize) {
   ASSERT_GT(*scene.floor.tilt_rad, 0.02);  // the camera looks down at the body
   ImageFitter fitter(model);
   ImageFitOptions options;
-  options.silhouette_inside_weight = 1;             // a naked body: its silhouette is the body
-  options.refinement.silhouette_inside_weight = 1;  // also in the refinement (intrinsics given)
+  options.silhouette_inside_weight = 1;  // a naked body: its silhouette is the body
   options.scale = ScaleReference::kFloor;
   scene.image.floor = scene.floor;
   const ImageFitResult on_floor = fitter.fit({scene.image}, options);
@@ -211,41 +214,46 @@ TEST(ImageFitTest, TheFloorFixesTheSize) {
   EXPECT_NEAR(on_height.measurements->height_m, true_height, 0.12);
 }
 
-// With the intrinsics known the fit ends with the refinement in the model's coefficients
-// (tracker/model_refinement.h): its steps are recorded, and against the loop alone the
-// body fits the silhouette better and its rest shape is nearer the truth. Without them
-// it does not run (the focal length would trade against the size).
-TEST(ImageFitTest, KnownIntrinsicsAreRefinedInTheModelsCoefficients) {
+// The fit ends with the refinement in the model's coefficients (tracker/model_refinement.h),
+// the focal length refined with the body: its steps are recorded, and against the loop
+// alone the body fits the silhouette better and its rest shape is nearer the truth, with
+// the intrinsics known and without them.
+TEST(ImageFitTest, TheRefinementInTheModelsCoefficientsImprovesTheLoopsFit) {
   EMBODY_REQUIRE_DEFAULT_MODEL();
   const BilinearModel& model = *loadedDefaultModel();
   FitScene scene = turnedBody(model);
   ImageFitter fitter(model);
   ImageFitOptions options;
   options.silhouette_inside_weight = 1;  // naked bodies
-  options.refinement.silhouette_inside_weight = 1;
+  ImageFitOptions loop_only = options;
+  loop_only.refinement_steps = 0;
   auto refinementSteps = [](const ImageFitResult& r) {
     int n = 0;
     for (const ImageFitIteration& it : r.iterations) n += it.refinement;
     return n;
   };
-  const ImageFitResult uncalibrated = fitter.fit({scene.image}, options);
-  EXPECT_EQ(refinementSteps(uncalibrated), 0);
-  scene.image.K = scene.camera.K;
-  const ImageFitResult refined = fitter.fit({scene.image}, options);
-  ImageFitOptions loop_only = options;
-  loop_only.refinement_steps = 0;
-  const ImageFitResult unrefined = fitter.fit({scene.image}, loop_only);
-  EXPECT_EQ(refinementSteps(unrefined), 0);
-  EXPECT_GE(refinementSteps(refined), 1);
-  EXPECT_LE(refinementSteps(refined), options.refinement_steps);
   const Vertices true_rest = restMesh(model, scene.x);
-  const double refined_mm = 1e3 * (refined.rest_mesh - true_rest).rowwise().norm().mean();
-  const double unrefined_mm = 1e3 * (unrefined.rest_mesh - true_rest).rowwise().norm().mean();
-  std::cout << "intrinsics given: IoU " << unrefined.images[0].iou << " -> "
-            << refined.images[0].iou << ", rest mesh " << unrefined_mm << " -> " << refined_mm
-            << " mm, " << unrefined.seconds << " -> " << refined.seconds << " s\n";
-  EXPECT_GT(refined.images[0].iou, unrefined.images[0].iou);
-  EXPECT_LT(refined_mm, unrefined_mm);
+  for (bool calibrated : {false, true}) {
+    SCOPED_TRACE(calibrated ? "intrinsics given" : "intrinsics unknown");
+    if (calibrated) scene.image.K = scene.camera.K;
+    const ImageFitResult refined = fitter.fit({scene.image}, options);
+    const ImageFitResult unrefined = fitter.fit({scene.image}, loop_only);
+    EXPECT_EQ(refinementSteps(unrefined), 0);
+    EXPECT_GE(refinementSteps(refined), 1);
+    EXPECT_LE(refinementSteps(refined), options.refinement_steps);
+    const double refined_mm = 1e3 * (refined.rest_mesh - true_rest).rowwise().norm().mean();
+    const double unrefined_mm = 1e3 * (unrefined.rest_mesh - true_rest).rowwise().norm().mean();
+    const double focal_error = refined.images[0].camera.K(0, 0) / scene.camera.K(0, 0) - 1;
+    std::cout << (calibrated ? "intrinsics given" : "intrinsics unknown") << ": IoU "
+              << unrefined.images[0].iou << " -> " << refined.images[0].iou << ", rest mesh "
+              << unrefined_mm << " -> " << refined_mm << " mm, focal error " << 100 * focal_error
+              << " %, " << unrefined.seconds << " -> " << refined.seconds << " s\n";
+    EXPECT_GT(refined.images[0].iou, unrefined.images[0].iou);
+    EXPECT_LT(refined_mm, unrefined_mm);
+    if (calibrated) {
+      EXPECT_DOUBLE_EQ(refined.images[0].camera.K(0, 0), scene.camera.K(0, 0));
+    }
+  }
 }
 
 // Without a mask the fit segments the image itself (the markers' fit seeds GrabCut): the
