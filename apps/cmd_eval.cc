@@ -452,8 +452,9 @@ Command addEvalCommand(CLI::App& app) {
   fit->add_flag(
       "--naked", fit_args->options.naked,
       "Subjects without clothes and hair, the scenes otherwise the same (what clothes cost)");
-  fit->add_flag("--no-comparisons", fit_args->no_comparisons,
-                "Leave out the orthographic-only, markers-only, symmetric and independent fits");
+  fit->add_flag(
+      "--no-comparisons", fit_args->no_comparisons,
+      "Leave out the orthographic-only, markers-only, symmetric, independent and paper-loop fits");
   fit->add_flag("--json", fit_args->json, "Print the figures as one JSON object on the last line");
   fit->add_flag("--quiet", fit_args->quiet, "No progress bar");
   // `eval` requires one of its two subcommands; the one given runs.

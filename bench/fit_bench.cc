@@ -75,8 +75,8 @@ void BM_VertexJacobian(benchmark::State& state) {
 }
 BENCHMARK(BM_VertexJacobian)->Arg(1)->Arg(3)->Arg(6)->Unit(benchmark::kMillisecond);
 
-// One refinement step of one image from a body moved off the truth, the pairs and the
-// markers given (the step alone: no ICP, no camera).
+// One refinement step of one image from a body moved off the truth, the focal length
+// free, the pairs and the markers given (the step alone: no ICP).
 void BM_RefinementStep(benchmark::State& state) {
   if (!loadedDefaultModel()) {
     state.SkipWithError("no default model: run scripts/setup.sh");
@@ -113,8 +113,10 @@ void BM_RefinementStep(benchmark::State& state) {
     ShapeCoefficients x = model.meanShape();
     PoseCoefficients y = y0;
     Eigen::Isometry3d world_from_body = start;
+    ImageCamera focal_free = camera;
     RefinementImage view;
-    view.camera = &camera;
+    view.camera = &focal_free;
+    view.refine_focal = true;
     view.markers = &markers;
     view.points = &points;
     view.pairs = &pairs;

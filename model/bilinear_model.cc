@@ -358,9 +358,10 @@ void ModelState::vertexJacobian(Scratch& ws, const Eigen::VectorXd& x, const Eig
   poisson->solve(ws.map_differences, ws.poisson, ws.zero_solution);
   J.resize(3 * static_cast<Eigen::Index>(rows.size()),
            static_cast<Eigen::Index>(shape_columns.size() + pose_columns.size()));
-  auto store = [&](Eigen::Index column, double step) {
+  // Column `column` of J: the solve of the maps' differences, times `scale` (one over the
+  // coefficient's difference).
+  auto store = [&](Eigen::Index column, double scale) {
     poisson->solve(ws.map_differences, ws.poisson, ws.jacobian_column);
-    const double scale = 1.0 / (2.0 * step);
     for (size_t r = 0; r < rows.size(); ++r) {
       for (int d = 0; d < 3; ++d) {
         J(3 * r + d, column) =
@@ -382,23 +383,32 @@ void ModelState::vertexJacobian(Scratch& ws, const Eigen::VectorXd& x, const Eig
   }
   for (size_t j = 0; j < shape_columns.size(); ++j) {
     const int c = shape_columns[j];
-    const double step = 1e-2 * std::sqrt(std::max(shape_variances(c), 1e-12));
+    const double deviation = std::sqrt(std::max(shape_variances(c), 1e-12));
+    if (pose_dims == 9) {
+      // A = (R_p Q exp L_p) (the shape's columns): the pose side once, and a forward
+      // difference, the shape's exponentials being closed forms exact to rounding.
+      const double step = 1e-3 * deviation;
+      ws.shape_plus = shape.s + step * shape_basis.col(c);
+      for (int k = 0; k < n; ++k) {
+        setShape(ws.jacobian_plus, k, ws.shape_plus.data() + kShapeDims * k);
+        ws.map_differences[k].leftCols<2>().noalias() =
+            ws.pose_sides[k] * (ws.jacobian_plus.none_cols[k] - shape.state.none_cols[k]);
+      }
+      store(static_cast<Eigen::Index>(j), 1.0 / step);
+      continue;
+    }
+    const double step = 1e-2 * deviation;
     ws.shape_plus = shape.s + step * shape_basis.col(c);
     ws.shape_minus = shape.s - step * shape_basis.col(c);
     for (int k = 0; k < n; ++k) {
       setShape(ws.jacobian_plus, k, ws.shape_plus.data() + kShapeDims * k);
       setShape(ws.jacobian_minus, k, ws.shape_minus.data() + kShapeDims * k);
-      if (pose_dims == 9) {  // A = (R_p Q exp L_p) (the shape's columns): the pose side once
-        ws.map_differences[k].leftCols<2>().noalias() =
-            ws.pose_sides[k] * (ws.jacobian_plus.none_cols[k] - ws.jacobian_minus.none_cols[k]);
-        continue;
-      }
       const double* p = ws.p_vec.data() + pose_dims * k;
       composeMap(ws.jacobian_plus, k, p, plus);
       composeMap(ws.jacobian_minus, k, p, minus);
       ws.map_differences[k] = plus - minus;
     }
-    store(static_cast<Eigen::Index>(j), step);
+    store(static_cast<Eigen::Index>(j), 0.5 / step);
   }
   std::fill(ws.map_differences.begin(), ws.map_differences.end(), Mat3::Zero());
   double p_plus[9], p_minus[9];
@@ -421,7 +431,7 @@ void ModelState::vertexJacobian(Scratch& ws, const Eigen::VectorXd& x, const Eig
       composeMap(shape.state, k, p_minus, minus);
       ws.map_differences[k] = plus - minus;
     }
-    store(static_cast<Eigen::Index>(shape_columns.size() + j), step);
+    store(static_cast<Eigen::Index>(shape_columns.size() + j), 0.5 / step);
     for (int k : part.triangles) ws.map_differences[k].setZero();
   }
 }

@@ -319,6 +319,13 @@ void runSubject(const SubjectJob& job, const Subject& subject, int index,
       }
       const bool scaled_by_floor =
           scale == ScaleReference::kFloor || scale == ScaleReference::kCameraHeight;
+      if ((name == "frontal" || name == "multi4") && job.options.fit.refinement_steps > 0) {
+        Record v = r;  // the paper's loop alone, without the refinement in coefficients
+        v.variant = "paper_loop";
+        ImageFitOptions o = job.options.fit;
+        o.refinement_steps = 0;
+        fitOne(job, fitter, scenes, scale, o, v, out, messages);
+      }
       if (name == "frontal") {
         Record v = r;
         v.variant = "markers_only";

@@ -38,7 +38,8 @@ struct FitEvaluationOptions {
   std::vector<std::string> cases;      // empty: all of kFitEvaluationCases
   std::vector<ScaleReference> scales;  // empty: all four
   // Also the orthographic-only and markers-only fits of `frontal`, the symmetric
-  // (clothes-blind) fit of `loose_clothes`, and independent per-image fits of `multi4`.
+  // (clothes-blind) fit of `loose_clothes`, independent per-image fits of `multi4`, and
+  // for `frontal` and `multi4` the paper's loop alone (no refinement in coefficients).
   bool comparisons = true;
   std::filesystem::path shared_data_dir;  // real backdrops (its real/); empty: procedural only
   ImageFitOptions fit;
@@ -82,7 +83,7 @@ struct FitErrors {
 struct FitEvaluation {
   int subjects = 0;
   // [case][scale reference name]; [variant][case][scale] for the comparisons
-  // ("orthographic_only", "markers_only", "symmetric", "independent").
+  // ("orthographic_only", "markers_only", "symmetric", "independent", "paper_loop").
   std::map<std::string, std::map<std::string, FitErrors>> cases;
   std::map<std::string, std::map<std::string, std::map<std::string, FitErrors>>> comparisons;
   std::vector<std::string> failures;  // "subject 3, multi4, floor: <message>"

@@ -44,7 +44,7 @@ enum class CameraMethod {
 };
 
 struct ImageFitOptions {
-  int max_iterations = 12;
+  int max_iterations = 8;
   // Iterations under the orthographic camera before the first perspective one (0: the
   // perspective camera from the start; max_iterations or more: orthographic only).
   int orthographic_iterations = 2;
@@ -111,7 +111,7 @@ struct ImageFitOptions {
   // each unknown focal length (under the focal prior below); 0 none. Automatic
   // segmentation refines only its last round's fit. The refinement's floor contacts are
   // floor_contact_vertices, and its inside weight at least silhouette_inside_weight.
-  int refinement_steps = 6;
+  int refinement_steps = 4;
   ModelRefinementOptions refinement;
   LaplaceDeformationOptions laplace;
   CorrespondenceOptions correspondences;
