@@ -11,6 +11,7 @@
 #include <string>
 
 #include "core/error.h"
+#include "core/rotation_vector.h"
 
 namespace embody {
 namespace {
@@ -75,18 +76,6 @@ void checkImageSize(const char* where, int width, int height) {
 
 Eigen::Vector2d imageCentre(int width, int height) {
   return {(width - 1) * 0.5, (height - 1) * 0.5};
-}
-
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
-Eigen::Matrix3d rotationFromVector(const Eigen::Vector3d& omega) {
-  const double angle = omega.norm();
-  if (angle < 1e-300) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
 }
 
 double rotationAngle(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {

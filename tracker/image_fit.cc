@@ -194,7 +194,7 @@ struct ImageFitter::Impl {
   // The refinement in the model's coefficients (ImageFitOptions::refinement_steps), from
   // the loop's result in `states` and x; records its steps in result.iterations.
   void refine(std::vector<ImageState>& states, ShapeCoefficients& x, const ImageFitOptions& o,
-              ImageFitResult& result);
+              const std::function<void(int, int)>& progress, ImageFitResult& result);
   // The figures of the current bodies and cameras.
   static void measure(const std::vector<ImageState>& states, ImageFitIteration& record);
   // The current body under the current camera: its footprint, ICP pairs, where it puts
@@ -562,13 +562,25 @@ void ImageFitter::Impl::measure(const std::vector<ImageState>& states, ImageFitI
 }
 
 void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficients& x,
-                               const ImageFitOptions& o, ImageFitResult& result) {
+                               const ImageFitOptions& o,
+                               const std::function<void(int, int)>& progress,
+                               ImageFitResult& result) {
   ModelRefinementOptions ro = o.refinement;
   ro.floor_contact_vertices = o.floor_contact_vertices;
   ro.silhouette_inside_weight = std::max(ro.silhouette_inside_weight, o.silhouette_inside_weight);
+  // The person's stature when given. Without the floor (which with the feet's and the
+  // head's rays sizes the body) the images fix no size, and the weak shape prior would let
+  // the stature drift with the clothes (measured: frontal views 8.7 -> 10.2 cm off with
+  // no reference, 8.7 -> 10.7 with the camera's height alone): the loop's is held.
   std::optional<double> height;
-  if (o.scale == ScaleReference::kPersonHeight) height = o.person_height_m;
+  if (o.scale == ScaleReference::kPersonHeight) {
+    height = o.person_height_m;
+  } else if (o.scale != ScaleReference::kFloor && model.hasMeasurementRegressor()) {
+    height = model.predictMeasurements(x).height_m;
+  }
   std::vector<RefinementImage> views(states.size());
+  for (ImageState& s : states) model.synthesize(x, s.out.y, workspace, s.body);  // the start
+  const int loop_iterations = static_cast<int>(result.iterations.size());
   for (int step = 0; step < o.refinement_steps; ++step) {
     const auto start = Clock::now();
     for (size_t i = 0; i < states.size(); ++i) {
@@ -614,6 +626,7 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
     record.refinement = true;
     record.seconds = secondsSince(start);
     result.iterations.push_back(record);
+    if (progress) progress(loop_iterations + step + 1, o.max_iterations + o.refinement_steps);
     if (record.change_m < o.convergence_m) break;
   }
 }
@@ -770,7 +783,7 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
         perspective_now || options.orthographic_iterations >= options.max_iterations;
     record.seconds = secondsSince(iteration_start);
     result.iterations.push_back(record);
-    if (progress) progress(it + 1, options.max_iterations);
+    if (progress) progress(it + 1, options.max_iterations + options.refinement_steps);
     if (reportable && !(record.score <= best_score)) {
       best_score = record.score;
       result.kept_iteration = it;
@@ -794,7 +807,7 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
   }
   if (options.refinement_steps > 0 && result.kept_iteration >= 0 &&
       states.front().out.camera.isPerspective()) {
-    m.refine(states, result.x, options, result);
+    m.refine(states, result.x, options, progress, result);
   }
   for (ImageState& s : states) result.images.push_back(std::move(s.out));
   model.synthesize(result.x, model.restPose(), m.workspace, result.rest_mesh);

@@ -188,10 +188,11 @@ class ImageFitter {
   ~ImageFitter();
 
   // Fits `images` with the shape shared by all of them; images without a mask are
-  // segmented automatically (ImageFitOptions::segmentation_rounds). `progress(iteration,
-  // max_iterations)` after each iteration. Throws embody::Error naming the image for: no image, a
-  // missing mask, an unusable silhouette (empty, too small), fewer than 3 markers the model can
-  // place, bad options.
+  // segmented automatically (ImageFitOptions::segmentation_rounds). `progress(done, total)`
+  // after each iteration and refinement step (total: max_iterations + refinement_steps; a
+  // fit that converges early stops short of it). Throws embody::Error naming the image for: no
+  // image, a missing mask, an unusable silhouette (empty, too small), fewer than 3 markers the
+  // model can place, bad options.
   ImageFitResult fit(const std::vector<FitImage>& images, const ImageFitOptions& options = {},
                      const std::function<void(int, int)>& progress = {});
 

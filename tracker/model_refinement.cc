@@ -6,24 +6,9 @@
 #include <string>
 
 #include "core/error.h"
+#include "core/rotation_vector.h"
 
 namespace embody {
-namespace {
-
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
-// A parameter step's rotation, exp of the rotation vector w.
-Eigen::Matrix3d rotationOf(const Eigen::Vector3d& w) {
-  const double angle = w.norm();
-  if (!(angle > 1e-15)) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
-}
-
-}  // namespace
 
 void ModelRefinementOptions::Check() const {
   auto require = [](bool ok, const char* what) {
@@ -103,13 +88,12 @@ struct ModelRefiner::Impl {
     }
   }
 
-  // The body of image `im` at (x, its y) in the body frame and the world.
-  void pose(const RefinementImage& im, const ShapeCoefficients& x, const PoseCoefficients& y,
+  // The body of (x, y) in the body frame and the world.
+  void pose(const ShapeCoefficients& x, const PoseCoefficients& y,
             const Eigen::Isometry3d& world_from_body, Linear& l) {
     model.synthesize(x, y, workspace, l.body);
     l.world = (l.body * world_from_body.linear().transpose()).rowwise() +
               world_from_body.translation().transpose();
-    (void)im;
   }
 
   void chooseContacts(const RefinementImage& im, const ModelRefinementOptions& o, Linear& l) {
@@ -140,7 +124,8 @@ struct ModelRefiner::Impl {
   }
 
   // The world point of `vertices` and, with `jacobian`, its derivative dX by the image's
-  // local parameters: rotation vector, translation, shape columns, pose columns.
+  // local parameters (rotation vector, translation, the focal length's log scale, which
+  // moves no point, shape columns, pose columns).
   Eigen::Vector3d point(const std::vector<int>& vertices, const double* weights,
                         const Eigen::Isometry3d& world_from_body, Linear& l, bool jacobian) {
     Eigen::Vector3d X = Eigen::Vector3d::Zero();
@@ -310,7 +295,7 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
   for (int i = 0; i < I; ++i) {
     const RefinementImage& im = images[i];
     Impl::Linear& l = m.linear[i];
-    m.pose(im, x, *im.y, *im.world_from_body, l);
+    m.pose(x, *im.y, *im.world_from_body, l);
     m.chooseContacts(im, o, l);
     m.chooseRows(im, l);
     model.vertexJacobian(x, *im.y, m.shape_columns, m.pose_columns, l.rows, m.workspace, l.Jv);
@@ -391,12 +376,13 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
       y_try[i] = *im.y;
       for (int j = 0; j < np; ++j) y_try[i].y(m.pose_columns[j]) += m.delta(off + kRigid + j);
       g_try[i] = *im.world_from_body;
-      g_try[i].linear() = rotationOf(m.delta.segment<3>(off)) * im.world_from_body->linear();
+      g_try[i].linear() =
+          rotationFromVector(m.delta.segment<3>(off)) * im.world_from_body->linear();
       g_try[i].translation() += m.delta.segment<3>(off + 3);
       camera_try[i] =
           im.refine_focal ? Impl::scaledFocal(*im.camera, m.delta(off + 6)) : *im.camera;
       Impl::Linear& l = m.linear[i];
-      m.pose(im, x_try, y_try[i], g_try[i], l);
+      m.pose(x_try, y_try[i], g_try[i], l);
       cost += m.residuals(im, camera_try[i], o, l, g_try[i], false);
       cost += Impl::focalCost(im, camera_try[i], o, marker_total);
       ys_try.push_back(&y_try[i]);
