@@ -196,6 +196,7 @@ Command addFitCommand(CLI::App& app) {
             report["model"] = args->model;
             report["converged"] = result.converged;
             report["kept_iteration"] = result.kept_iteration;
+            report["refined_steps"] = result.refined_steps;
             report["seconds"] = result.seconds;
             report["scale_reference"] = scaleReferenceName(result.scale);
             if (result.scale == ScaleReference::kNone) {
@@ -216,6 +217,7 @@ Command addFitCommand(CLI::App& app) {
                                               {"iou", it.iou},
                                               {"change_m", it.change_m},
                                               {"perspective", it.perspective},
+                                              {"refinement", it.refinement},
                                               {"score", it.score},
                                               {"seconds", it.seconds}});
             }

@@ -581,6 +581,11 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
   std::vector<RefinementImage> views(states.size());
   for (ImageState& s : states) model.synthesize(x, s.out.y, workspace, s.body);  // the start
   const int loop_iterations = static_cast<int>(result.iterations.size());
+  // A refinement that scores far below where it started has run off (a body shrunk or
+  // grown away from the silhouette): the loop's fit is reported instead.
+  const double start_score = result.iterations[result.kept_iteration].score;
+  const ShapeCoefficients start_x = x;
+  for (ImageState& s : states) s.best = s.out;
   for (int step = 0; step < o.refinement_steps; ++step) {
     const auto start = Clock::now();
     for (size_t i = 0; i < states.size(); ++i) {
@@ -627,6 +632,13 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
     record.seconds = secondsSince(start);
     result.iterations.push_back(record);
     if (progress) progress(loop_iterations + step + 1, o.max_iterations + o.refinement_steps);
+    if (record.score < start_score - o.divergence_score) {
+      x = start_x;
+      for (ImageState& s : states) s.out = s.best;
+      result.refined_steps = 0;
+      break;
+    }
+    result.refined_steps = step + 1;
     if (record.change_m < o.convergence_m) break;
   }
 }

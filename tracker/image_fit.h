@@ -171,9 +171,12 @@ struct ImageFitResult {
   bool converged = false;
   // The loop's iteration whose shape, poses and cameras are kept: the best-scoring one
   // with the cameras asked for (perspective unless orthographic only); -1 if none. The
-  // refinement starts from it; what is reported is its last step when it ran
-  // (iterations.back().refinement), else this iteration.
+  // refinement starts from it.
   int kept_iteration = -1;
+  // The refinement steps in what is reported (the last of iterations when > 0); 0: the
+  // loop's kept iteration, also when the refinement scored more than divergence_score
+  // below it (its steps are still in iterations).
+  int refined_steps = 0;
   Vertices rest_mesh;                            // shape x in the rest pose, body frame
   std::optional<BodyMeasurements> measurements;  // from x, when the model has a regressor
   ScaleReference scale = ScaleReference::kNone;  // the reference that fixed the size

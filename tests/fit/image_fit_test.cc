@@ -80,6 +80,7 @@ TEST(ImageFitTest, FitsARenderedBodyFromOneView) {
     }
   }
   // The refinement starts from it and ends where the fit is reported.
+  ASSERT_GE(result.refined_steps, 1);
   ASSERT_TRUE(result.iterations.back().refinement);
   EXPECT_DOUBLE_EQ(fitted.iou, result.iterations.back().iou);
   EXPECT_GT(fitted.iou, kept.iou - 0.01);
@@ -239,6 +240,8 @@ TEST(ImageFitTest, TheRefinementInTheModelsCoefficientsImprovesTheLoopsFit) {
     const ImageFitResult refined = fitter.fit({scene.image}, options);
     const ImageFitResult unrefined = fitter.fit({scene.image}, loop_only);
     EXPECT_EQ(refinementSteps(unrefined), 0);
+    EXPECT_EQ(unrefined.refined_steps, 0);
+    EXPECT_GE(refined.refined_steps, 1);
     EXPECT_GE(refinementSteps(refined), 1);
     EXPECT_LE(refinementSteps(refined), options.refinement_steps);
     const double refined_mm = 1e3 * (refined.rest_mesh - true_rest).rowwise().norm().mean();
