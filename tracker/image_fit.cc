@@ -579,6 +579,7 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
     height = model.predictMeasurements(x).height_m;
   }
   std::vector<RefinementImage> views(states.size());
+  refiner.reset();
   for (ImageState& s : states) model.synthesize(x, s.out.y, workspace, s.body);  // the start
   const int loop_iterations = static_cast<int>(result.iterations.size());
   // A refinement that scores far below where it started has run off (a body shrunk or

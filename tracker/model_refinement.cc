@@ -60,6 +60,7 @@ struct ModelRefiner::Impl {
   Eigen::Matrix<double, 3, Eigen::Dynamic> dX;
   Eigen::VectorXd height_gradient;
   double height_at_mean = 0;
+  double lambda = 1e-3;  // the damping, relative to the normal matrix's diagonal
 
   int ns() const { return static_cast<int>(shape_columns.size()); }
   int np() const { return static_cast<int>(pose_columns.size()); }
@@ -250,6 +251,7 @@ struct ModelRefiner::Impl {
 
 ModelRefiner::ModelRefiner(const BilinearModel& model) : impl_(std::make_unique<Impl>(model)) {}
 ModelRefiner::~ModelRefiner() = default;
+void ModelRefiner::reset() { impl_->lambda = 1e-3; }
 
 RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoefficients& x,
                                   const ModelRefinementOptions& o,
@@ -353,14 +355,16 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
     m.H.topLeftCorner(ns, ns).noalias() += marker_total * a * a.transpose();
     m.g.head(ns) += marker_total * r * a;
   }
-  // Levenberg-Marquardt: damp the diagonal until the step lowers the cost.
+  // Levenberg-Marquardt: damp the diagonal until the step lowers the cost. The damping
+  // carries over between steps (a tenth of the last accepted one), so a fit that needed
+  // heavy damping does not spend its tries finding it again.
   const Eigen::VectorXd diagonal = m.H.diagonal().cwiseMax(1e-9);
-  double lambda = 1e-3;
+  double& lambda = m.lambda;
   ShapeCoefficients x_try;
   std::vector<PoseCoefficients> y_try(images.size());
   std::vector<Eigen::Isometry3d> g_try(images.size());
   std::vector<ImageCamera> camera_try(images.size());
-  for (int t = 0; t < o.max_tries; ++t, lambda *= 10) {
+  for (int t = 0; t < o.max_tries; ++t, lambda = std::min(lambda * 10, 1e6)) {
     result.tries = t + 1;
     Eigen::MatrixXd damped = m.H;
     damped.diagonal() += lambda * diagonal;
@@ -389,6 +393,7 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
     }
     cost += m.priorCost(x_try, ys_try, o, person_height_m, marker_total);
     if (std::isfinite(cost) && cost < result.cost_before) {
+      lambda = std::max(lambda / 10, 1e-6);
       result.cost_after = cost;
       result.accepted = true;
       x = x_try;

@@ -92,13 +92,15 @@ class ModelRefiner {
   ~ModelRefiner();
 
   // One damped Gauss-Newton step on every image at once (their shape x is shared), the
-  // silhouette pairs held as given. With person_height_m the regressed stature is held
+  // silhouette pairs held as given. The damping carries over to the next step; reset()
+  // starts a new fit's. With person_height_m the regressed stature is held
   // there. Updates x and each image's y and world_from_body when the cost falls. Throws
   // embody::Error on bad options, an image without camera, markers, points or
   // coefficients, or a person height without the model's measurement regressor.
   RefinementStep step(std::vector<RefinementImage>& images, ShapeCoefficients& x,
                       const ModelRefinementOptions& options,
                       std::optional<double> person_height_m = {});
+  void reset();
 
  private:
   struct Impl;

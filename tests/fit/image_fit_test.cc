@@ -188,12 +188,15 @@ TEST(ImageFitTest, TheFloorFixesTheSize) {
   ASSERT_TRUE(known_camera.measurements);
   std::cout << "floor, intrinsics given: height " << known_camera.measurements->height_m << " m\n";
   EXPECT_NEAR(known_camera.measurements->height_m, true_height, 0.02);
-  ImageFitOptions no_size_steps = options;
-  no_size_steps.floor_size_steps = 0;
-  const ImageFitResult unsized = fitter.fit({calibrated}, no_size_steps);
-  std::cout << "floor, intrinsics given, no size steps: height " << unsized.measurements->height_m
-            << " m\n";
-  EXPECT_LT(std::abs(known_camera.measurements->height_m - true_height),
+  // The size step is the loop's (the refinement after it takes both to within millimetres).
+  ImageFitOptions loop_only = options;
+  loop_only.refinement_steps = 0;
+  const ImageFitResult sized = fitter.fit({calibrated}, loop_only);
+  loop_only.floor_size_steps = 0;
+  const ImageFitResult unsized = fitter.fit({calibrated}, loop_only);
+  std::cout << "floor, intrinsics given, the loop alone: height " << sized.measurements->height_m
+            << " m, without the size steps " << unsized.measurements->height_m << " m\n";
+  EXPECT_LT(std::abs(sized.measurements->height_m - true_height),
             std::abs(unsized.measurements->height_m - true_height));
 
   FloorInCamera height_only = scene.floor;

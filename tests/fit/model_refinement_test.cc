@@ -109,7 +109,7 @@ TEST(ModelRefinementTest, BringsAMovedAndReshapedBodyBackOntoTheImage) {
   options.silhouette_inside_weight = 1.0;  // a naked body: the silhouette is the body
   ModelRefiner refiner(model);
   double last_cost = std::numeric_limits<double>::infinity();
-  for (int step = 0; step < 10; ++step) {
+  for (int step = 0; step < 20; ++step) {
     const RefinementStep done = refiner.step(views, r.x, options);
     match(model, scene, ws, r);
     std::cout << "step " << step << ": cost " << done.cost_before << " -> " << done.cost_after
