@@ -8,7 +8,10 @@
 //      given the shared shape x, then x from every image's shape evidence summed
 //      (information form: one shape for all images), and synthesis;
 //   4. each image's camera from the synthesised body's 2D-3D correspondences (Sec. 3.1),
-//      perspective from the `orthographic_iterations`-th iteration on.
+//      perspective from the `orthographic_iterations`-th iteration on;
+// then, beyond the paper, a refinement of the best iteration in the model's own
+// coefficients on the image residuals, the focal length with the body
+// (tracker/model_refinement.h).
 // Metres; pixels and cameras in OpenCV's convention (tracker/image_camera.h). Every
 // image has its own world frame (the one its camera and its body's pose are in).
 #pragma once
