@@ -6,6 +6,7 @@
 #   EMBODY_CACHE  cache directory (default ~/.cache/embody)
 #   EMBODY_BUILD  build directory (default <repo>/build)
 #   EMBODY_SANITIZE=1  also build the ASan+UBSan tree in <build>-asan
+#   EMBODY_SANITIZE_TARGETS  the sanitizer tree's targets to build (default all)
 #   EMBODY_SHARED_DATA  the shared data (CMU motion capture, ANSUR; default
 #                       <repo>/../shared/data), used for the default database if present
 #   CI  when set (CI runs with CI=true), warnings are errors in the release build
@@ -82,9 +83,15 @@ if [ "${EMBODY_SANITIZE:-0}" = 1 ]; then
   # Warnings are errors in the release build only: GCC's flow analysis under the
   # sanitizers' instrumentation reports uninitialised reads that are not there (Eigen
   # members of a std::optional moved, for one).
+  # Line tables only (-g1): enough for the sanitizers' stack traces, and full debug info
+  # at -O2 took up to twice as long to compile (camera_calibration.cc: 240 s against 125).
   cmake -S "$repo" -B "$build-asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEMBODY_SANITIZE=ON \
-    -DEMBODY_BUILD_BENCH=OFF -DEMBODY_WERROR=OFF > /dev/null
-  cmake --build "$build-asan" -j"$(nproc)"
+    -DEMBODY_BUILD_BENCH=OFF -DEMBODY_WERROR=OFF "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -g1 -DNDEBUG" \
+    > /dev/null
+  # EMBODY_SANITIZE_TARGETS: only these targets (CI's, which leaves out the test programs
+  # it does not run under the sanitizers); default all.
+  read -r -a sanitize_targets <<< "${EMBODY_SANITIZE_TARGETS:-all}"
+  cmake --build "$build-asan" -j"$(nproc)" --target "${sanitize_targets[@]}"
 fi
 
 # The default database and models: rest + 37 MakeHuman poses, plus 40 CMU frames where
