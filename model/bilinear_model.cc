@@ -865,6 +865,19 @@ BodyMeasurements BilinearModel::predictMeasurements(const ShapeCoefficients& x) 
   return impl_->measurements.predict(x.x);
 }
 
+BilinearModel::AffineHeight BilinearModel::heightRegression() const {
+  ShapeCoefficients x = meanShape();  // all zero
+  AffineHeight h;
+  h.offset = predictMeasurements(x).height_m;
+  h.gradient.resize(x.x.size());
+  for (int c = 0; c < x.x.size(); ++c) {
+    x.x(c) = 1.0;
+    h.gradient(c) = predictMeasurements(x).height_m - h.offset;
+    x.x(c) = 0.0;
+  }
+  return h;
+}
+
 bool BilinearModel::hasKeypointRegressor() const { return !impl_->keypoints.empty(); }
 const std::vector<std::string>& BilinearModel::keypointNames() const {
   return impl_->keypoints.names;

@@ -256,6 +256,14 @@ class BilinearModel {
   // The plane levels are 0. Throws embody::Error when the model has no regressor or x
   // has the wrong size.
   BodyMeasurements predictMeasurements(const ShapeCoefficients& x) const;
+  // The regressed stature as the affine function it is: predictMeasurements(x).height_m
+  // equals offset + gradient.dot(x.x) (metres). For fits that hold a given stature.
+  // Throws like predictMeasurements.
+  struct AffineHeight {
+    double offset = 0;
+    Eigen::VectorXd gradient;
+  };
+  AffineHeight heightRegression() const;
 
   // Keypoints (e.g. COCO's 17 body joints) as fixed weighted means of mesh vertices,
   // learned at training when the database has keypoint truth (model/keypoint_regressor.h,

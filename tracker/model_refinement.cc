@@ -58,9 +58,8 @@ struct ModelRefiner::Impl {
   Eigen::MatrixXd H;
   Eigen::VectorXd g, delta;
   Eigen::Matrix<double, 3, Eigen::Dynamic> dX;
-  Eigen::VectorXd height_gradient;
-  double height_at_mean = 0;
-  double lambda = 1e-3;  // the damping, relative to the normal matrix's diagonal
+  BilinearModel::AffineHeight height;  // model.heightRegression(), cached
+  double lambda = 1e-3;                // the damping, relative to the normal matrix's diagonal
 
   int ns() const { return static_cast<int>(shape_columns.size()); }
   int np() const { return static_cast<int>(pose_columns.size()); }
@@ -75,18 +74,6 @@ struct ModelRefiner::Impl {
       shape_columns.push_back(c);
     selected_per_part = o.pose_components_per_part;
     selected_shape = o.shape_components;
-  }
-
-  void heightGradient() {
-    if (height_gradient.size() == model.shapeComponentCount()) return;
-    ShapeCoefficients x = model.meanShape();
-    height_at_mean = model.predictMeasurements(x).height_m;
-    height_gradient.resize(model.shapeComponentCount());
-    for (int c = 0; c < model.shapeComponentCount(); ++c) {
-      x.x(c) = 1.0;
-      height_gradient(c) = model.predictMeasurements(x).height_m - height_at_mean;
-      x.x(c) = 0.0;
-    }
   }
 
   // The body of (x, y) in the body frame and the world.
@@ -231,7 +218,7 @@ struct ModelRefiner::Impl {
 
   // The priors' and the stature's cost at (x, ys).
   double priorCost(const ShapeCoefficients& x, const std::vector<const PoseCoefficients*>& ys,
-                   const ModelRefinementOptions& o, std::optional<double> height,
+                   const ModelRefinementOptions& o, std::optional<double> height_m,
                    double marker_total) const {
     double cost = 0;
     const Eigen::VectorXd& sv = model.shapeVariances();
@@ -241,8 +228,8 @@ struct ModelRefiner::Impl {
       for (int c : pose_columns)
         cost += o.pose_prior_weight * y->y(c) * y->y(c) / std::max(pv(c), 1e-12);
     }
-    if (height) {
-      const double r = (height_at_mean + height_gradient.dot(x.x) - *height) / o.height_sigma_m;
+    if (height_m) {
+      const double r = (height.offset + height.gradient.dot(x.x) - *height_m) / o.height_sigma_m;
       cost += marker_total * r * r;
     }
     return cost;
@@ -279,7 +266,8 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
     if (!model.hasMeasurementRegressor()) {
       throw Error("ModelRefiner::step: a person's height needs the model's measurement regressor");
     }
-    m.heightGradient();
+    if (m.height.gradient.size() != model.shapeComponentCount())
+      m.height = model.heightRegression();
   }
   m.select(o);
   constexpr int kRigid = Impl::kRigid;
@@ -349,9 +337,9 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
   }
   if (person_height_m) {
     Eigen::VectorXd a(ns);
-    for (int j = 0; j < ns; ++j) a(j) = m.height_gradient(m.shape_columns[j]) / o.height_sigma_m;
+    for (int j = 0; j < ns; ++j) a(j) = m.height.gradient(m.shape_columns[j]) / o.height_sigma_m;
     const double r =
-        (m.height_at_mean + m.height_gradient.dot(x.x) - *person_height_m) / o.height_sigma_m;
+        (m.height.offset + m.height.gradient.dot(x.x) - *person_height_m) / o.height_sigma_m;
     m.H.topLeftCorner(ns, ns).noalias() += marker_total * a * a.transpose();
     m.g.head(ns) += marker_total * r * a;
   }

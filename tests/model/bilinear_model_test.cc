@@ -381,6 +381,11 @@ TEST(BilinearModelTest, SaveLoadRoundTripIsExact) {
   const nlohmann::json truth = nlohmann::json::parse(w.db.header.subjects[4].measurements_json);
   EXPECT_NEAR(ma.height_m, truth.at("height_m").get<double>(), 0.03);  // a training subject
   EXPECT_THROW(w.model.predictMeasurements(ShapeCoefficients{Eigen::VectorXd::Zero(1)}), Error);
+  // The stature's affine form, as the fits that hold a given stature use it.
+  const BilinearModel::AffineHeight height = w.model.heightRegression();
+  ASSERT_EQ(height.gradient.size(), x.x.size());
+  EXPECT_GT(height.gradient.norm(), 0.0);
+  EXPECT_NEAR(height.offset + height.gradient.dot(x.x), ma.height_m, 1e-9);
 }
 
 // Expects load(file) to throw an embody::Error whose message names the file and
