@@ -131,6 +131,12 @@ void addImageFitOptions(CLI::App* sub, ImageFitOptions& options) {
   sub->add_option("--refinement-steps", options.refinement_steps,
                   "Steps of the refinement in the model's coefficients after the loop (0: none)")
       ->capture_default_str();
+  sub->add_flag("!--no-refine-focal", options.refine_focal,
+                "Hold each unknown focal length at the loop's in the refinement");
+  sub->add_option("--hold-wide-focal-mm", options.hold_wide_focal_35mm,
+                  "One image: the refinement holds a loop's focal length wider than this "
+                  "(35 mm equivalent; 0: none)")
+      ->capture_default_str();
   sub->add_option("--refine-inside-weight", options.refinement.silhouette_inside_weight,
                   "The refinement's weight of pairs where the body lies inside the silhouette")
       ->capture_default_str();
@@ -145,6 +151,9 @@ void addImageFitOptions(CLI::App* sub, ImageFitOptions& options) {
       ->capture_default_str();
   sub->add_option("--refine-silhouette-weight", options.refinement.silhouette_weight,
                   "The refinement's silhouette pairs' total weight against the markers'")
+      ->capture_default_str();
+  sub->add_option("--refine-focal-prior", options.refinement.focal_prior_weight,
+                  "The refinement's focal prior weight against the markers'")
       ->capture_default_str();
   sub->add_option("--refine-shape-prior", options.refinement.shape_prior_weight,
                   "The refinement's shape prior weight")

@@ -86,6 +86,8 @@ void ImageFitOptions::Check() const {
   require(floor_weight >= 0 && std::isfinite(floor_weight), "floor_weight must be >= 0");
   require(floor_size_steps >= 0, "floor_size_steps must be >= 0");
   require(refinement_steps >= 0, "refinement_steps must be >= 0");
+  require(hold_wide_focal_35mm >= 0 && std::isfinite(hold_wide_focal_35mm),
+          "hold_wide_focal_35mm must be >= 0");
   refinement.Check();
   require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
   require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
@@ -157,8 +159,7 @@ struct ImageFitter::Impl {
   // The regressed stature is affine in x, h(x) = a . x + b: a heavily weighted row
   // w (a . x + b - height)^2 added to the shape evidence holds it at `height`.
   void holdHeight(double height_m);
-  Eigen::VectorXd height_gradient;
-  double height_at_mean = 0;
+  BilinearModel::AffineHeight height;  // model.heightRegression(), cached
 
   void prepareImage(ImageState& s, const FitImage& image, int index, const ImageFitOptions& o);
   void startOrthographic(ImageState& s, const ImageFitOptions& o);
@@ -523,21 +524,11 @@ void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
 }
 
 void ImageFitter::Impl::holdHeight(double height_m) {
-  const int ks = model.shapeComponentCount();
-  if (height_gradient.size() != ks) {
-    ShapeCoefficients x = model.meanShape();
-    height_at_mean = model.predictMeasurements(x).height_m;
-    height_gradient.resize(ks);
-    for (int c = 0; c < ks; ++c) {
-      x.x(c) = 1.0;
-      height_gradient(c) = model.predictMeasurements(x).height_m - height_at_mean;
-      x.x(c) = 0.0;
-    }
-  }
-  const double a2 = std::max(height_gradient.squaredNorm(), 1e-300);
+  if (height.gradient.size() != model.shapeComponentCount()) height = model.heightRegression();
+  const double a2 = std::max(height.gradient.squaredNorm(), 1e-300);
   const double w = 1e4 * std::max(1e-12, evidence.information.diagonal().mean()) / a2;
-  evidence.information.noalias() += w * height_gradient * height_gradient.transpose();
-  evidence.vector += w * (height_m - height_at_mean) * height_gradient;
+  evidence.information.noalias() += w * height.gradient * height.gradient.transpose();
+  evidence.vector += w * (height_m - height.offset) * height.gradient;
 }
 
 void ImageFitter::Impl::measure(const std::vector<ImageState>& states, ImageFitIteration& record) {
@@ -605,11 +596,16 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
       }
       v.y = &s.out.y;
       v.world_from_body = &s.out.world_from_body;
-      v.refine_focal = !s.input->K;
+      v.refine_focal = o.refine_focal && !s.input->K;
       v.focal_prior_px = o.perspective.focal_prior_35mm > 0
                              ? focalPxFrom35mm(o.perspective.focal_prior_35mm, s.out.camera.width)
                              : 0.0;
       v.focal_prior_log_sd = o.perspective.focal_prior_log_sd;
+      // One image's wide lens: the loop's focal length stands (ImageFitOptions).
+      if (states.size() == 1 && o.hold_wide_focal_35mm > 0 &&
+          s.best.camera.K(0, 0) < focalPxFrom35mm(o.hold_wide_focal_35mm, s.out.camera.width)) {
+        v.refine_focal = false;
+      }
     }
     const RefinementStep done = refiner.step(views, x, ro, height);
     if (!done.accepted) break;
