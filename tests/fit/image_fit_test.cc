@@ -15,6 +15,7 @@
 #include "tests/support/data_dirs.h"
 #include "tests/support/default_model.h"
 #include "tests/support/errors.h"
+#include "tracker/camera_calibration.h"
 
 namespace embody {
 namespace {
@@ -260,6 +261,48 @@ TEST(ImageFitTest, TheRefinementInTheModelsCoefficientsImprovesTheLoopsFit) {
       EXPECT_DOUBLE_EQ(refined.images[0].camera.K(0, 0), scene.camera.K(0, 0));
     }
   }
+}
+
+// Near with a wide lens, one image: the refinement keeps the loop's focal length (the
+// loop's camera fit on the body holds it better there; ImageFitOptions::
+// hold_wide_focal_35mm), and refines it when told to hold none.
+TEST(ImageFitTest, OneWideViewKeepsTheLoopsFocalLength) {
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
+  FitSceneOptions scene_options;
+  scene_options.focal_35mm = 24;
+  scene_options.distance_m = 2.2;
+  scene_options.camera_height_m = 1.3;
+  scene_options.yaw_rad = 0.3;
+  scene_options.seed = 11;
+  FitScene scene = renderFitScene(model, scene_options);
+  scene.image.floor = scene.floor;
+  ImageFitter fitter(model);
+  ImageFitOptions options;
+  options.silhouette_inside_weight = 1;  // naked
+  options.scale = ScaleReference::kFloor;
+  ImageFitOptions loop_only = options;
+  loop_only.refinement_steps = 0;
+  const ImageFitResult loop = fitter.fit({scene.image}, loop_only);
+  const double loop_focal = loop.images[0].camera.K(0, 0);
+  ASSERT_LT(loop_focal, focalPxFrom35mm(options.hold_wide_focal_35mm, scene_options.width));
+  const ImageFitResult held = fitter.fit({scene.image}, options);
+  EXPECT_GE(held.refined_steps, 1);
+  EXPECT_DOUBLE_EQ(held.images[0].camera.K(0, 0), loop_focal);
+  options.hold_wide_focal_35mm = 0;
+  const ImageFitResult refined = fitter.fit({scene.image}, options);
+  EXPECT_GE(refined.refined_steps, 1);
+  EXPECT_NE(refined.images[0].camera.K(0, 0), loop_focal);
+  std::cout << "focal length " << scene.camera.K(0, 0) << " px: the loop's " << loop_focal
+            << ", refined " << refined.images[0].camera.K(0, 0) << "; stature "
+            << model.predictMeasurements(scene.x).height_m << " m: held "
+            << held.measurements->height_m << ", refined " << refined.measurements->height_m
+            << "\n";
+  // Refined, the focal length went towards the 50 mm prior, and with the floor's tilt the
+  // stature followed it (measured: 51 % long, 21 cm short; held 4 cm short).
+  const double truth = model.predictMeasurements(scene.x).height_m;
+  EXPECT_LT(std::abs(held.measurements->height_m - truth),
+            std::abs(refined.measurements->height_m - truth));
 }
 
 // Without a mask the fit segments the image itself (the markers' fit seeds GrabCut): the
