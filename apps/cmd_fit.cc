@@ -133,10 +133,6 @@ void addImageFitOptions(CLI::App* sub, ImageFitOptions& options) {
       ->capture_default_str();
   sub->add_flag("!--no-refine-focal", options.refine_focal,
                 "Hold each unknown focal length at the loop's in the refinement");
-  sub->add_option("--hold-wide-focal-mm", options.hold_wide_focal_35mm,
-                  "One image: the refinement holds a loop's focal length wider than this "
-                  "(35 mm equivalent; 0: none)")
-      ->capture_default_str();
   sub->add_option("--refine-inside-weight", options.refinement.silhouette_inside_weight,
                   "The refinement's weight of pairs where the body lies inside the silhouette")
       ->capture_default_str();

@@ -86,8 +86,6 @@ void ImageFitOptions::Check() const {
   require(floor_weight >= 0 && std::isfinite(floor_weight), "floor_weight must be >= 0");
   require(floor_size_steps >= 0, "floor_size_steps must be >= 0");
   require(refinement_steps >= 0, "refinement_steps must be >= 0");
-  require(hold_wide_focal_35mm >= 0 && std::isfinite(hold_wide_focal_35mm),
-          "hold_wide_focal_35mm must be >= 0");
   refinement.Check();
   require(segmentation_rounds >= 1, "segmentation_rounds must be >= 1");
   require(segmentation_marker_iterations >= 1, "segmentation_marker_iterations must be >= 1");
@@ -601,11 +599,6 @@ void ImageFitter::Impl::refine(std::vector<ImageState>& states, ShapeCoefficient
                              ? focalPxFrom35mm(o.perspective.focal_prior_35mm, s.out.camera.width)
                              : 0.0;
       v.focal_prior_log_sd = o.perspective.focal_prior_log_sd;
-      // One image's wide lens: the loop's focal length stands (ImageFitOptions).
-      if (states.size() == 1 && o.hold_wide_focal_35mm > 0 &&
-          s.best.camera.K(0, 0) < focalPxFrom35mm(o.hold_wide_focal_35mm, s.out.camera.width)) {
-        v.refine_focal = false;
-      }
     }
     const RefinementStep done = refiner.step(views, x, ro, height);
     if (!done.accepted) break;

@@ -116,14 +116,9 @@ struct ImageFitOptions {
   // floor_contact_vertices, and its inside weight at least silhouette_inside_weight.
   int refinement_steps = 4;
   ModelRefinementOptions refinement;
-  // The refinement refines each unknown focal length with the body (refine_focal), except
-  // in a fit of one image whose loop found a lens wider than hold_wide_focal_35mm (35 mm
-  // equivalent; 0: none): there perspective is strong and the loop's camera fit on the
-  // body holds the focal length better. The refinement's image residuals barely move it,
-  // and its prior pulled it back towards the prior's lens (near wide views 15 -> 39 % off,
-  // the stature 8 -> 12 cm). Several images share the body, which calibrates each view.
+  // Whether the refinement refines each unknown focal length with the body (under
+  // refinement.focal_prior_weight's share of the focal prior).
   bool refine_focal = true;
-  double hold_wide_focal_35mm = 35.0;
   LaplaceDeformationOptions laplace;
   CorrespondenceOptions correspondences;
   ModelSilhouetteOptions model_silhouette;

@@ -51,8 +51,11 @@ struct ModelRefinementOptions {
   int floor_contact_vertices = 12;
   double height_sigma_m = 0.002;  // a person's given stature: the regressed one's
   // RefinementImage::focal_prior_px: ((log f - log f0) / sd)^2 weighs this multiple of the
-  // markers' summed confidence.
-  double focal_prior_weight = 0.5;
+  // markers' summed confidence. Weak: the image residuals barely move the focal length, so
+  // a heavier prior only pulls it to the prior's lens (with a 50 mm prior, near views with
+  // 20-30 mm lenses 41 % off at 0.5, their stature 16 cm; 21 % and 8.5 cm at 0.1), and the
+  // loop's camera fit on the body has used the prior once already.
+  double focal_prior_weight = 0.1;
   int max_tries = 5;   // damping increases before a step gives up
   void Check() const;  // throws embody::Error naming the first bad field
 };

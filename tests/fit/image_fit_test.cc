@@ -15,7 +15,6 @@
 #include "tests/support/data_dirs.h"
 #include "tests/support/default_model.h"
 #include "tests/support/errors.h"
-#include "tracker/camera_calibration.h"
 
 namespace embody {
 namespace {
@@ -263,10 +262,11 @@ TEST(ImageFitTest, TheRefinementInTheModelsCoefficientsImprovesTheLoopsFit) {
   }
 }
 
-// Near with a wide lens, one image: the refinement keeps the loop's focal length (the
-// loop's camera fit on the body holds it better there; ImageFitOptions::
-// hold_wide_focal_35mm), and refines it when told to hold none.
-TEST(ImageFitTest, OneWideViewKeepsTheLoopsFocalLength) {
+// Near with a wide lens, one image: the refinement's weak focal prior
+// (ModelRefinementOptions::focal_prior_weight) leaves the focal length near the loop's,
+// where a heavier one pulls it towards the 50 mm prior, and with the floor's tilt the
+// stature follows it.
+TEST(ImageFitTest, ANearWideViewIsNotPulledToThePriorsLens) {
   EMBODY_REQUIRE_DEFAULT_MODEL();
   const BilinearModel& model = *loadedDefaultModel();
   FitSceneOptions scene_options;
@@ -281,28 +281,22 @@ TEST(ImageFitTest, OneWideViewKeepsTheLoopsFocalLength) {
   ImageFitOptions options;
   options.silhouette_inside_weight = 1;  // naked
   options.scale = ScaleReference::kFloor;
-  ImageFitOptions loop_only = options;
-  loop_only.refinement_steps = 0;
-  const ImageFitResult loop = fitter.fit({scene.image}, loop_only);
-  const double loop_focal = loop.images[0].camera.K(0, 0);
-  ASSERT_LT(loop_focal, focalPxFrom35mm(options.hold_wide_focal_35mm, scene_options.width));
-  const ImageFitResult held = fitter.fit({scene.image}, options);
-  EXPECT_GE(held.refined_steps, 1);
-  EXPECT_DOUBLE_EQ(held.images[0].camera.K(0, 0), loop_focal);
-  options.hold_wide_focal_35mm = 0;
-  const ImageFitResult refined = fitter.fit({scene.image}, options);
-  EXPECT_GE(refined.refined_steps, 1);
-  EXPECT_NE(refined.images[0].camera.K(0, 0), loop_focal);
-  std::cout << "focal length " << scene.camera.K(0, 0) << " px: the loop's " << loop_focal
-            << ", refined " << refined.images[0].camera.K(0, 0) << "; stature "
-            << model.predictMeasurements(scene.x).height_m << " m: held "
-            << held.measurements->height_m << ", refined " << refined.measurements->height_m
-            << "\n";
-  // Refined, the focal length went towards the 50 mm prior, and with the floor's tilt the
-  // stature followed it (measured: 51 % long, 21 cm short; held 4 cm short).
-  const double truth = model.predictMeasurements(scene.x).height_m;
-  EXPECT_LT(std::abs(held.measurements->height_m - truth),
-            std::abs(refined.measurements->height_m - truth));
+  const ImageFitResult weak = fitter.fit({scene.image}, options);
+  options.refinement.focal_prior_weight = 0.5;
+  const ImageFitResult heavy = fitter.fit({scene.image}, options);
+  ASSERT_GE(weak.refined_steps, 1);
+  ASSERT_GE(heavy.refined_steps, 1);
+  const double truth_px = scene.camera.K(0, 0);
+  const double truth_m = model.predictMeasurements(scene.x).height_m;
+  std::cout << "focal length " << truth_px << " px: weak prior " << weak.images[0].camera.K(0, 0)
+            << ", heavy " << heavy.images[0].camera.K(0, 0) << "; stature " << truth_m
+            << " m: weak " << weak.measurements->height_m << ", heavy "
+            << heavy.measurements->height_m << "\n";
+  EXPECT_LT(std::abs(weak.images[0].camera.K(0, 0) - truth_px),
+            std::abs(heavy.images[0].camera.K(0, 0) - truth_px));
+  EXPECT_LT(std::abs(weak.measurements->height_m - truth_m),
+            std::abs(heavy.measurements->height_m - truth_m));
+  EXPECT_NEAR(weak.measurements->height_m, truth_m, 0.10);  // 7.6 cm short measured
 }
 
 // Without a mask the fit segments the image itself (the markers' fit seeds GrabCut): the
