@@ -866,16 +866,10 @@ BodyMeasurements BilinearModel::predictMeasurements(const ShapeCoefficients& x) 
 }
 
 BilinearModel::AffineHeight BilinearModel::heightRegression() const {
-  ShapeCoefficients x = meanShape();  // all zero
-  AffineHeight h;
-  h.offset = predictMeasurements(x).height_m;
-  h.gradient.resize(x.x.size());
-  for (int c = 0; c < x.x.size(); ++c) {
-    x.x(c) = 1.0;
-    h.gradient(c) = predictMeasurements(x).height_m - h.offset;
-    x.x(c) = 0.0;
+  if (impl_->measurements.empty()) {
+    throw Error("BilinearModel::heightRegression: the model has no measurement regressor");
   }
-  return h;
+  return {impl_->measurements.heightIntercept(), impl_->measurements.heightWeights()};
 }
 
 bool BilinearModel::hasKeypointRegressor() const { return !impl_->keypoints.empty(); }

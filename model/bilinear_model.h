@@ -257,8 +257,8 @@ class BilinearModel {
   // has the wrong size.
   BodyMeasurements predictMeasurements(const ShapeCoefficients& x) const;
   // The regressed stature as the affine function it is: predictMeasurements(x).height_m
-  // equals offset + gradient.dot(x.x) (metres). For fits that hold a given stature.
-  // Throws like predictMeasurements.
+  // equals offset + gradient.dot(x.x) (metres), read from the regressor. For fits that
+  // hold a given stature. Throws embody::Error when the model has no regressor.
   struct AffineHeight {
     double offset = 0;
     Eigen::VectorXd gradient;

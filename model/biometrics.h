@@ -101,6 +101,13 @@ class MeasurementRegressor {
   // non-finite x.
   BodyMeasurements predict(const Eigen::VectorXd& x) const;
 
+  // The stature's row of the affine map: predict(x).height_m == heightIntercept() +
+  // heightWeights().dot(x). Empty (and 0) for an empty regressor.
+  double heightIntercept() const { return empty() ? 0.0 : intercept_(0); }
+  Eigen::VectorXd heightWeights() const {
+    return empty() ? Eigen::VectorXd() : Eigen::VectorXd(weights_.row(0).transpose());
+  }
+
   int inputSize() const { return static_cast<int>(weights_.cols()); }
   bool empty() const { return weights_.cols() == 0; }
 
