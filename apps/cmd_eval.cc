@@ -446,6 +446,8 @@ Command addEvalCommand(CLI::App& app) {
       ->delimiter(',');
   fit->add_option("--dump", fit_args->options.dump_dir,
                   "Write each case as a fit file (and its truth) into this folder");
+  fit->add_option("--records", fit_args->options.records_path,
+                  "Write one JSON line per fit there (subject, case, scale, truth, signed errors)");
   addImageFitOptions(fit, fit_args->options.fit);
   fit->add_flag("--intrinsics-given", fit_args->options.intrinsics_given,
                 "Give the fitter each camera's true intrinsics (what the focal length costs)");

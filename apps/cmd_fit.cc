@@ -122,6 +122,9 @@ void addImageFitOptions(CLI::App* sub, ImageFitOptions& options) {
       ->capture_default_str();
   sub->add_flag("!--no-keep-size", options.keep_size,
                 "Leave the Laplace-deformed body at its size (ImageFitOptions::keep_size)");
+  sub->add_option("--max-lean-deg", options.max_lean_deg,
+                  "With a floor: how far the loop's body may lean from the vertical (degrees)")
+      ->capture_default_str();
   sub->add_option("--focal-prior-mm", options.perspective.focal_prior_35mm,
                   "The focal prior's lens, 35 mm equivalent (0: none)")
       ->capture_default_str();
@@ -153,6 +156,9 @@ void addImageFitOptions(CLI::App* sub, ImageFitOptions& options) {
       ->capture_default_str();
   sub->add_option("--refine-shape-prior", options.refinement.shape_prior_weight,
                   "The refinement's shape prior weight")
+      ->capture_default_str();
+  sub->add_option("--refine-floor-sigma", options.refinement.floor_sigma_m,
+                  "The refinement's floor residual unit (metres; smaller holds the feet closer)")
       ->capture_default_str();
 }
 

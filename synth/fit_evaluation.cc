@@ -120,7 +120,10 @@ std::vector<EvalSceneOptions> caseScenes(const std::string& name, bool male, Ran
 // One fit's figures against the truth.
 struct Record {
   std::string case_name, scale, variant;  // variant "" for the fit itself
+  int subject = -1;
   bool failed = false;
+  std::string failure;
+  double true_height_m = kNaN, true_weight_kg = kNaN;
   double height_cm = kNaN, weight_kg = kNaN, girth_cm = kNaN, girth_ratio_pct = kNaN;
   double girth_cm_signed = kNaN;
   double vertex_mm = kNaN, vertex_mm_scaled = kNaN, posed_mm = kNaN, iou = kNaN;
@@ -139,6 +142,8 @@ double meanDistanceMm(const Vertices& a, const Vertices& b) {
 void scoreShape(const EvalScene& scene, const BodyMeasurements& m, const Vertices& rest_mesh,
                 Record& r) {
   const BodyMeasurements& truth = scene.truth;
+  r.true_height_m = truth.height_m;
+  r.true_weight_kg = truth.weight_kg;
   r.height_cm = 100 * (m.height_m - truth.height_m);
   r.weight_kg = m.weight_kg - truth.weight_kg;
   const double fitted[3] = {m.chest_girth_m, m.waist_girth_m, m.hip_girth_m};
@@ -217,6 +222,7 @@ void fitOne(const SubjectJob& job, ImageFitter& fitter, const std::vector<EvalSc
     score(job.model, scenes, fit, r);
   } catch (const Error& e) {
     r.failed = true;
+    r.failure = e.what();
     failures.push_back(r.case_name + ", " + r.scale + (r.variant.empty() ? "" : ", " + r.variant) +
                        ": " + e.what());
   }
@@ -233,6 +239,7 @@ void dumpCase(const SubjectJob& job, const std::vector<EvalScene>& scenes, int i
   for (const EvalScene& scene : scenes) {
     input.images.push_back(scene.image);
     if (name == "auto_segmentation") input.images.back().mask = cv::Mat();
+    if (job.options.intrinsics_given) input.images.back().K = scene.camera.K;
     input.images.back().floor = scene.floor;
     truth["focal_px"].push_back(scene.camera.K(0, 0));
     // The naked body in the camera's frame, as `embody fit` writes its image<i>.ply.
@@ -288,6 +295,7 @@ void runSubject(const SubjectJob& job, const Subject& subject, int index,
         scoreShape(scenes[0], job.model.predictMeasurements(projected_x), mesh, *projected_shape);
       }
       Record best = *projected_shape;
+      best.subject = index;
       best.case_name = name;
       best.posed_mm = best.iou = 0;
       PoseCoefficients y;
@@ -308,6 +316,7 @@ void runSubject(const SubjectJob& job, const Subject& subject, int index,
     }
     for (ScaleReference scale : job.scales) {
       Record r;
+      r.subject = index;
       r.case_name = name;
       r.scale = scaleReferenceName(scale);
       const std::string prefix = "subject " + std::to_string(index) + ", ";
@@ -425,6 +434,38 @@ FitErrors aggregate(const std::vector<const Record*>& records) {
   return e;
 }
 
+// One JSON object per fit, for looking at single subjects behind the means.
+void writeRecords(const std::filesystem::path& path,
+                  const std::vector<std::vector<Record>>& records) {
+  std::ofstream out(path);
+  if (!out) throw Error("eval fit: cannot write the records file " + path.string());
+  auto number = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(); };
+  for (const std::vector<Record>& subject : records) {
+    for (const Record& r : subject) {
+      nlohmann::json j{{"subject", r.subject},
+                       {"case", r.case_name},
+                       {"scale", r.scale},
+                       {"variant", r.variant},
+                       {"failed", r.failed}};
+      if (r.failed) j["failure"] = r.failure;
+      j["true_height_m"] = number(r.true_height_m);
+      j["true_weight_kg"] = number(r.true_weight_kg);
+      j["height_cm_error"] = number(r.height_cm);
+      j["weight_kg_error"] = number(r.weight_kg);
+      j["girth_cm_error"] = number(r.girth_cm_signed);
+      j["vertex_mm"] = number(r.vertex_mm);
+      j["vertex_mm_scaled"] = number(r.vertex_mm_scaled);
+      j["posed_mm"] = number(r.posed_mm);
+      j["iou"] = number(r.iou);
+      j["focal_error_pct"] = number(r.focal_pct);
+      j["near"] = r.near;
+      j["seconds"] = number(r.seconds);
+      out << j.dump() << '\n';
+    }
+  }
+  if (!out) throw Error("eval fit: writing the records file " + path.string() + " failed");
+}
+
 }  // namespace
 
 void FitEvaluationOptions::Check() const {
@@ -490,6 +531,7 @@ FitEvaluation evaluateFit(const MakehumanData& data, const TrackingTopology& top
   worker();
   for (std::thread& t : pool) t.join();
 
+  if (!options.records_path.empty()) writeRecords(options.records_path, records);
   FitEvaluation evaluation;
   evaluation.subjects = static_cast<int>(subjects.size());
   std::map<std::string, std::map<std::string, std::map<std::string, std::vector<const Record*>>>>

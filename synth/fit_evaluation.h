@@ -54,6 +54,9 @@ struct FitEvaluationOptions {
   // (subject<i>_<case>/fit.json: floor and person height given, the strongest used) with
   // truth.json beside it (measurements, focal lengths).
   std::filesystem::path dump_dir;
+  // When set, one JSON object per fit is written there, a line each (subject, case,
+  // scale, variant, the truth's stature and weight, the signed errors).
+  std::filesystem::path records_path;
   void Check() const;
 };
 

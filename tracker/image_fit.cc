@@ -2,11 +2,13 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <functional>
 #include <limits>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 #include "core/error.h"
 
@@ -38,6 +40,138 @@ void scaleAbout(Vertices& mesh, const Eigen::Vector3d& point, double factor) {
   mesh.rowwise() -= point.transpose();
   mesh *= factor;
   mesh.rowwise() += point.transpose();
+}
+
+// The start leaves the limbs out (startOrthographic): the rest pose's arms and legs stand
+// apart, and a person's rarely do.
+bool isLegMarker(Marker marker) {
+  switch (marker) {
+    case Marker::kLeftKnee:
+    case Marker::kRightKnee:
+    case Marker::kLeftAnkle:
+    case Marker::kRightAnkle:
+    case Marker::kLeftFoot:
+    case Marker::kRightFoot:
+      return true;
+    default:
+      return false;
+  }
+}
+
+bool isArmMarker(Marker marker) {
+  switch (marker) {
+    case Marker::kLeftElbow:
+    case Marker::kRightElbow:
+    case Marker::kLeftWrist:
+    case Marker::kRightWrist:
+    case Marker::kLeftHand:
+    case Marker::kRightHand:
+      return true;
+    default:
+      return false;
+  }
+}
+
+double distanceToSegment(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
+                         const Eigen::Vector3d& b) {
+  const Eigen::Vector3d ab = b - a;
+  const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-12), 0.0, 1.0);
+  return (p - (a + t * ab)).norm();
+}
+
+// The triangles of `mesh` off its arms: each vertex belongs to the nearest segment of a
+// skeleton drawn between the model's joints (torso, head, legs, arms), and a triangle
+// with a vertex on an arm segment is left out. Empty when the model cannot place a joint.
+Triangles armlessTriangles(const BilinearModel& model, const Vertices& mesh) {
+  std::array<Eigen::Vector3d, kMarkerCount> joint;
+  for (int m = 0; m < kMarkerCount; ++m) {
+    const BodyPoint point = bodyPoint(model, static_cast<Marker>(m));
+    if (point.empty()) return {};
+    joint[m] = point.evaluate(mesh);
+  }
+  auto at = [&](Marker m) { return joint[static_cast<int>(m)]; };
+  using M = Marker;
+  const Eigen::Vector3d neck = 0.5 * (at(M::kLeftShoulder) + at(M::kRightShoulder));
+  struct Segment {
+    Eigen::Vector3d a, b;
+    bool arm;
+  };
+  std::vector<Segment> segments{{at(M::kPelvis), neck, false},
+                                {neck, at(M::kHeadTop), false},
+                                {at(M::kLeftShoulder), at(M::kRightShoulder), false},
+                                {at(M::kLeftHip), at(M::kRightHip), false}};
+  for (const auto& [hip, knee, ankle, foot] :
+       {std::array{M::kLeftHip, M::kLeftKnee, M::kLeftAnkle, M::kLeftFoot},
+        std::array{M::kRightHip, M::kRightKnee, M::kRightAnkle, M::kRightFoot}}) {
+    segments.push_back({at(hip), at(knee), false});
+    segments.push_back({at(knee), at(ankle), false});
+    segments.push_back({at(ankle), at(foot), false});
+  }
+  for (const auto& [shoulder, elbow, wrist, hand] :
+       {std::array{M::kLeftShoulder, M::kLeftElbow, M::kLeftWrist, M::kLeftHand},
+        std::array{M::kRightShoulder, M::kRightElbow, M::kRightWrist, M::kRightHand}}) {
+    segments.push_back({at(shoulder), at(elbow), true});
+    segments.push_back({at(elbow), at(wrist), true});
+    segments.push_back({at(wrist), at(hand), true});
+  }
+  std::vector<bool> arm(mesh.rows());
+  for (int v = 0; v < mesh.rows(); ++v) {
+    const Eigen::Vector3d p = mesh.row(v).transpose();
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const Segment& segment : segments) {
+      const double d = distanceToSegment(p, segment.a, segment.b);
+      if (d < nearest) nearest = d, arm[v] = segment.arm;
+    }
+  }
+  const Triangles& all = model.triangles();
+  std::vector<int> kept;
+  for (int t = 0; t < all.rows(); ++t) {
+    if (!arm[all(t, 0)] && !arm[all(t, 1)] && !arm[all(t, 2)]) kept.push_back(t);
+  }
+  Triangles out(static_cast<Eigen::Index>(kept.size()), 3);
+  for (size_t i = 0; i < kept.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = all.row(kept[i]);
+  return out;
+}
+
+// A person narrower or broader than the mean body would otherwise be read as one turned
+// about the vertical (a body turned 40 degrees is a quarter narrower across the
+// shoulders). For an orthographic `camera`'s rotation held, the body's width (its x,
+// lateral, in [0.8, 1.25]) and the camera's scale and offset that fit the markers best
+// (weighted least squares); returns the width factor.
+double fitWidth(ImageCamera& camera, const std::vector<Eigen::Vector3d>& points,
+                const std::vector<Eigen::Vector2d>& pixels, const std::vector<double>& weights,
+                const std::vector<double>& weights_x) {
+  const Eigen::Matrix3d R = camera.cam_from_world.linear();
+  const Eigen::Vector3d t = camera.cam_from_world.translation();
+  // pixel = a R.col(0) x + b (R.col(1) y + R.col(2) z + t) + offset, a = b * width.
+  auto solve = [&](std::optional<double> width) {
+    Eigen::Matrix4d A = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d rhs = Eigen::Vector4d::Zero();
+    for (size_t i = 0; i < points.size(); ++i) {
+      const Eigen::Vector3d& X = points[i];
+      for (int r = 0; r < 2; ++r) {
+        const double lateral = R(r, 0) * X.x();
+        const double rest = R(r, 1) * X.y() + R(r, 2) * X.z() + t(r);
+        Eigen::Vector4d row(width ? 0.0 : lateral, width ? *width * lateral + rest : rest,
+                            r == 0 ? 1.0 : 0.0, r == 1 ? 1.0 : 0.0);
+        const double w = r == 0 ? weights_x[i] : weights[i];
+        A += w * row * row.transpose();
+        rhs += w * pixels[i](r) * row;
+      }
+    }
+    if (width) A(0, 0) = 1;  // the width held: a drops out
+    return Eigen::Vector4d(A.ldlt().solve(rhs));
+  };
+  Eigen::Vector4d p = solve(std::nullopt);
+  double width = p(1) > 0 ? p(0) / p(1) : 1.0;
+  if (!(width >= 0.8 && width <= 1.25)) {
+    width = std::clamp(std::isfinite(width) ? width : 1.0, 0.8, 1.25);
+    p = solve(width);
+  }
+  if (!(p(1) > 0) || !p.allFinite()) return 1.0;  // degenerate: the camera as it was
+  camera.scale_px_per_m = p(1);
+  camera.principal_px = p.tail<2>();
+  return width;
 }
 
 double meanDisplacement(const Vertices& a, const Vertices& b) {
@@ -117,6 +251,9 @@ struct ImageFitter::Impl {
       left_ankle = bodyPoint(m, Marker::kLeftFoot);
       right_ankle = bodyPoint(m, Marker::kRightFoot);
     }
+    Vertices mean;
+    m.synthesize(m.meanShape(), m.restPose(), workspace, mean);
+    armless = armlessTriangles(m, mean);
   }
 
   static std::vector<std::pair<int, int>> uniqueEdges(const Triangles& triangles) {
@@ -152,7 +289,13 @@ struct ImageFitter::Impl {
   std::vector<Eigen::Vector3d> points_3d;
   std::vector<Eigen::Vector2d> pixels;
   std::vector<double> weights;
+  std::vector<double> weights_x;  // the start's, of the markers' image x
   Vertices mean_body;
+  // The mean body's triangles off its arms (empty: the model cannot place the joints),
+  // for scoring the start without the rest pose's arms.
+  Triangles armless;
+  cv::Mat start_region;  // where the start compares footprints
+  Vertices start_body;   // the mean body at a start candidate's width
 
   // The regressed stature is affine in x, h(x) = a . x + b: a heavily weighted row
   // w (a . x + b - height)^2 added to the shape evidence holds it at `height`.
@@ -231,25 +374,83 @@ void ImageFitter::Impl::prepareImage(ImageState& s, const FitImage& image, int i
 }
 
 // Sec. 3: the mean body, rigidly rotated, scaled and translated to fit the markers under
-// an orthographic camera. The rest pose's arms rarely hang like the person's, and a
-// nearly planar marker set fits a body turned sideways about as well as a frontal one, so
-// the rotation is chosen by the silhouette too: the markers' best fit, its mirror, and
-// the body facing the camera or away, turned by up to 40 degrees, each scaled and shifted
-// onto the markers, scored by how well its footprint overlaps the mask less its marker
-// error relative to the markers' extent.
+// an orthographic camera. A nearly planar marker set fits a body turned sideways about as
+// well as a frontal one, so the rotation is chosen by the silhouette too: the markers'
+// best fit, its mirror, and the body facing the camera or away, turned by up to 40
+// degrees, each scaled and shifted onto the markers, scored by how well its footprint
+// overlaps the mask less its marker error relative to the markers' extent. All of it on
+// the trunk, where the markers allow (four or more off the limbs): the rest pose stands
+// with arms and legs apart, a person's hang closer, and a body turned 40-50 degrees
+// brings the mean body's in towards them, in the markers and the footprint both; and a
+// person narrower than the mean body looks like a broad one turned. So the arms' markers
+// are left out, the legs' count for height only, the footprints are compared above the
+// hips without the model's arms and away from the image's arm markers, and each
+// candidate rotation gets its own width (fitWidth). Measured on the eval's frontal views
+// (docs/image-fit.md): they started 31 degrees off on average, 13 now.
 void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& o) {
   const cv::Size size = s.input->image.size();
+  int off_limbs = 0;
+  for (const ImageMarker& m : s.markers) {
+    off_limbs += isArmMarker(m.marker) || isLegMarker(m.marker) ? 0 : 1;
+  }
+  const bool trunk = armless.rows() > 0 && off_limbs >= 4;
   points_3d.clear();
   pixels.clear();
   weights.clear();
+  weights_x.clear();
+  std::array<std::optional<Eigen::Vector2d>, kMarkerCount> given;
   for (size_t i = 0; i < s.markers.size(); ++i) {
+    given[static_cast<int>(s.markers[i].marker)] = s.markers[i].pixel;
+    if (trunk && isArmMarker(s.markers[i].marker)) continue;
     points_3d.push_back(s.points[i].evaluate(mean_body));
     pixels.push_back(s.markers[i].pixel);
     weights.push_back(s.markers[i].confidence);
+    weights_x.push_back(trunk && isLegMarker(s.markers[i].marker) ? 0.0 : weights.back());
   }
   Eigen::AlignedBox2d extent;
   for (const Eigen::Vector2d& p : pixels) extent.extend(p);
   const double extent_px = extent.sizes().maxCoeff();
+  // Where the footprints are compared: the valid region above the hips, less a band
+  // along each arm's markers (the model's own arms are not drawn).
+  cv::Mat region = s.input->valid_region;
+  if (trunk && !s.input->mask.empty()) {
+    if (region.empty()) {
+      start_region.create(s.input->mask.size(), CV_8UC1);
+      start_region.setTo(255);
+    } else {
+      region.copyTo(start_region);
+    }
+    const int thickness = std::max(3, static_cast<int>(std::lround(0.08 * extent_px)));
+    using M = Marker;
+    for (const auto& chain :
+         {std::array{M::kLeftShoulder, M::kLeftElbow, M::kLeftWrist, M::kLeftHand},
+          std::array{M::kRightShoulder, M::kRightElbow, M::kRightWrist, M::kRightHand}}) {
+      std::optional<cv::Point> previous;
+      for (Marker m : chain) {
+        const std::optional<Eigen::Vector2d>& p = given[static_cast<int>(m)];
+        if (!p) continue;
+        const cv::Point point(static_cast<int>(std::lround(p->x())),
+                              static_cast<int>(std::lround(p->y())));
+        if (previous) cv::line(start_region, *previous, point, 0, thickness);
+        if (m != M::kLeftShoulder && m != M::kRightShoulder) {
+          cv::circle(start_region, point, thickness / 2, 0, cv::FILLED);
+        }
+        previous = point;
+      }
+    }
+    std::optional<double> hips;
+    for (Marker m : {M::kLeftHip, M::kRightHip, M::kPelvis}) {
+      if (given[static_cast<int>(m)])
+        hips = std::max(hips.value_or(0.0), given[static_cast<int>(m)]->y());
+    }
+    if (hips) {
+      const int below =
+          std::clamp(static_cast<int>(std::lround(*hips + 0.05 * extent_px)), 0, start_region.rows);
+      start_region.rowRange(below, start_region.rows).setTo(0);
+    }
+    region = start_region;
+  }
+  const Triangles& triangles = trunk ? armless : model.triangles();
   const CameraFit best = fitOrthographicCamera(points_3d, pixels, weights, size.width, size.height);
   std::vector<ImageCamera> candidates{best.camera};
   if (best.ambiguous) candidates.push_back(best.mirror_camera);
@@ -265,30 +466,38 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
     }
   }
   double best_score = -std::numeric_limits<double>::infinity();
-  for (const ImageCamera& camera : candidates) {
-    s.model_silhouette.compute(mean_body, model.triangles(), camera, o.model_silhouette);
+  double best_width = 1.0;
+  for (ImageCamera& camera : candidates) {
+    const double width = fitWidth(camera, points_3d, pixels, weights, weights_x);
+    start_body = mean_body;
+    start_body.col(0) *= width;
+    s.model_silhouette.compute(start_body, triangles, camera, o.model_silhouette);
     cv::Mat footprint = s.model_silhouette.mask();
     if (!s.input->mask.empty() && footprint.size() != s.input->mask.size()) {
       cv::resize(footprint, footprint, s.input->mask.size(), 0, 0, cv::INTER_NEAREST);
     }
-    double sq = 0;
+    double sq = 0, total = 0;
     for (size_t i = 0; i < pixels.size(); ++i) {
-      sq += (camera.project(points_3d[i]) - pixels[i]).squaredNorm();
+      const Eigen::Vector3d X(width * points_3d[i].x(), points_3d[i].y(), points_3d[i].z());
+      const Eigen::Vector2d e = camera.project(X) - pixels[i];
+      sq += weights_x[i] * e.x() * e.x() + weights[i] * e.y() * e.y();
+      total += weights_x[i] + weights[i];
     }
-    const double rms = std::sqrt(sq / pixels.size());
-    const double overlap = s.input->mask.empty()
-                               ? 0.0
-                               : silhouetteIoU(footprint, s.input->mask, s.input->valid_region);
+    const double rms = std::sqrt(2 * sq / std::max(total, 1e-12));
+    const double overlap =
+        s.input->mask.empty() ? 0.0 : silhouetteIoU(footprint, s.input->mask, region);
     const double score = fitScore(overlap, rms, extent_px);
     if (score > best_score) {
       best_score = score;
+      best_width = width;
       s.out.camera = camera;
     }
   }
   s.out.y = model.restPose();
   s.out.world_from_body = Eigen::Isometry3d::Identity();
   s.out.mesh = mean_body;
-  s.body = mean_body;  // the body frame's mean body: the first iteration's change is from it
+  s.out.mesh.col(0) *= best_width;
+  s.body = s.out.mesh;  // the first iteration's change is from it
   if (o.use_silhouette) {
     s.matcher.setImage(s.silhouette, s.out.camera, s.input->valid_region, o.correspondences);
   }

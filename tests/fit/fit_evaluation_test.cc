@@ -1,16 +1,25 @@
 // `embody eval fit` (synth/fit_evaluation.h) on one subject: the figures it reports are
 // consistent with each other, the projected truth is the model's floor, and --naked
-// renders the same scenes without clothes. Needs MakeHuman and the default model.
+// renders the same scenes without clothes. And the image fit's start on the evaluation's
+// standing people. Needs MakeHuman and the default model.
 #include "synth/fit_evaluation.h"
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
 
 #include "model/database.h"
 #include "synth/default_models.h"
+#include "synth/fit_eval_scene.h"
+#include "synth/population.h"
 #include "tests/support/default_model.h"
 #include "tests/support/test_data.h"
+#include "tracker/body_point.h"
+#include "tracker/image_fit.h"
 
 namespace embody {
 namespace {
@@ -37,6 +46,7 @@ TEST(FitEvaluationTest, ReportsTheFitBesideTheModelsFloor) {
   const std::filesystem::path dump = std::filesystem::path(::testing::TempDir()) / "eval_dump";
   std::filesystem::remove_all(dump);
   options.dump_dir = dump;
+  options.records_path = dump / "records.jsonl";
   const TrackingTopology topology = defaultTopology();
   const FitEvaluation dressed = evaluateFit(testing::makehuman(), topology, model, options);
   ASSERT_EQ(dressed.failures.size(), 0u);
@@ -62,14 +72,87 @@ TEST(FitEvaluationTest, ReportsTheFitBesideTheModelsFloor) {
     EXPECT_TRUE(std::filesystem::exists(dir / file)) << file;
   }
 
+  // The records: the fit and the projected truth, one line each, agreeing with the means.
+  std::ifstream records(options.records_path);
+  std::string line;
+  int lines = 0;
+  while (std::getline(records, line)) {
+    const nlohmann::json r = nlohmann::json::parse(line);
+    ++lines;
+    EXPECT_EQ(r.at("subject"), 0);
+    EXPECT_EQ(r.at("case"), "frontal");
+    EXPECT_GT(r.at("true_height_m").get<double>(), 1.3);
+    if (r.at("variant") == "") {
+      EXPECT_EQ(r.at("scale"), "person_height");
+      EXPECT_NEAR(r.at("weight_kg_error").get<double>(), fit.weight_kg_bias, 1e-9);
+      EXPECT_NEAR(r.at("iou").get<double>(), fit.iou, 1e-9);
+    } else {
+      EXPECT_EQ(r.at("variant"), "projected_truth");
+    }
+  }
+  EXPECT_EQ(lines, 2);
+
   options.naked = true;
   options.dump_dir.clear();
+  options.records_path.clear();
   const FitEvaluation naked = evaluateFit(testing::makehuman(), topology, model, options);
   const FitErrors& bare = naked.comparisons.at("projected_truth").at("frontal").at("none");
   // The same subject: the same floor; the mask is the body now.
   EXPECT_DOUBLE_EQ(bare.weight_kg, floor.weight_kg);
   EXPECT_GT(bare.iou, floor.iou);
   EXPECT_GT(bare.iou, 0.95);
+}
+
+// The direction a body faces, about the camera's vertical: the angle of its
+// right-to-left shoulder line in the camera's x-z plane (degrees).
+double facingDeg(const BilinearModel& model, const Vertices& in_camera) {
+  const Eigen::Vector3d across = bodyPoint(model, Marker::kLeftShoulder).evaluate(in_camera) -
+                                 bodyPoint(model, Marker::kRightShoulder).evaluate(in_camera);
+  return std::atan2(across.z(), across.x()) * 180.0 / M_PI;
+}
+
+// The start faces a standing person the way they face. The mean body stands in the rest
+// pose, arms and legs apart; a person's hang closer, and a body turned 40 degrees brings
+// them in, in the markers and the footprint both: before the start left the limbs out,
+// the eval's frontal views started 40 degrees off on average against a truth within 20.
+TEST(FitEvaluationTest, TheStartFacesAStandingPersonTheWayTheyFace) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  if (!std::filesystem::exists(defaultDatabasePath())) GTEST_SKIP() << "no default database";
+  const BilinearModel& model = *loadedDefaultModel();
+  PopulationOptions population;
+  population.subjects = 4;
+  population.seed = 2026;
+  const std::vector<Subject> subjects = samplePopulation(testing::makehuman(), population);
+  const TrackingTopology topology = defaultTopology();  // the renderer keeps it
+  EvalSceneRenderer renderer(testing::makehuman(), topology, model.markers());
+  ImageFitter fitter(model);
+  ImageFitOptions start;  // the orthographic start and one iteration
+  start.max_iterations = start.orthographic_iterations = 1;
+  start.refinement_steps = 0;
+  start.silhouette_inside_weight = 1;
+  double worst = 0, sum = 0;
+  const std::vector<std::string> poses{"standing02", "standing04", "standing05", "standing06"};
+  for (size_t i = 0; i < subjects.size(); ++i) {
+    EvalSceneOptions o;
+    o.pose = poses[i];
+    o.azimuth_deg = -15.0 + 10.0 * i;
+    o.seed = 7 + i;
+    const EvalScene scene = renderer.render(subjects[i], o);
+    const ImageFitResult fit = fitter.fit({scene.image}, start);
+    const Eigen::Isometry3d& T = fit.images[0].camera.cam_from_world;
+    const Vertices in_camera =
+        (fit.images[0].mesh * T.linear().transpose()).rowwise() + T.translation().transpose();
+    const double error =
+        std::abs(facingDeg(model, in_camera) - facingDeg(model, scene.posed_tracking));
+    std::cout << o.pose << ", camera at " << o.azimuth_deg << " degrees: facing " << error
+              << " degrees off\n";
+    worst = std::max(worst, error);
+    sum += error;
+  }
+  // Measured: 10 degrees on average, 17.5 at worst (the rest pose's limbs in: 33 and 70).
+  EXPECT_LT(sum / subjects.size(), 15.0);
+  EXPECT_LT(worst, 25.0);
 }
 
 }  // namespace

@@ -181,13 +181,14 @@ TEST(ImageFitTest, TheFloorFixesTheSize) {
 
   // With the intrinsics given the focal length no longer trades against the size: the
   // body, scaled about its feet to the markers' rays at the first perspective camera,
-  // has nearly the true stature.
+  // has nearly the true stature (2.1 cm measured; 1.6 with the start that turned the body
+  // to narrow it, which on the eval's 20 subjects cost more than it gained).
   FitImage calibrated = scene.image;
   calibrated.K = scene.camera.K;
   const ImageFitResult known_camera = fitter.fit({calibrated}, options);
   ASSERT_TRUE(known_camera.measurements);
   std::cout << "floor, intrinsics given: height " << known_camera.measurements->height_m << " m\n";
-  EXPECT_NEAR(known_camera.measurements->height_m, true_height, 0.02);
+  EXPECT_NEAR(known_camera.measurements->height_m, true_height, 0.025);
   // The size step is the loop's (the refinement after it takes both to within millimetres).
   ImageFitOptions loop_only = options;
   loop_only.refinement_steps = 0;
