@@ -435,10 +435,8 @@ FitErrors aggregate(const std::vector<const Record*>& records) {
 }
 
 // One JSON object per fit, for looking at single subjects behind the means.
-void writeRecords(const std::filesystem::path& path,
+void writeRecords(const std::filesystem::path& path, std::ofstream& out,
                   const std::vector<std::vector<Record>>& records) {
-  std::ofstream out(path);
-  if (!out) throw Error("eval fit: cannot write the records file " + path.string());
   auto number = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(); };
   for (const std::vector<Record>& subject : records) {
     for (const Record& r : subject) {
@@ -486,6 +484,14 @@ FitEvaluation evaluateFit(const MakehumanData& data, const TrackingTopology& top
                           const BilinearModel& model, const FitEvaluationOptions& options,
                           const std::function<void(int, int)>& progress) {
   options.Check();
+  // Opened now: a path that cannot be written fails before the fits, not after them.
+  std::ofstream records_file;
+  if (!options.records_path.empty()) {
+    records_file.open(options.records_path);
+    if (!records_file) {
+      throw Error("eval fit: cannot write the records file " + options.records_path.string());
+    }
+  }
   std::vector<std::string> cases = options.cases;
   if (cases.empty()) cases.assign(kFitEvaluationCases.begin(), kFitEvaluationCases.end());
   std::vector<ScaleReference> scales = options.scales;
@@ -531,7 +537,7 @@ FitEvaluation evaluateFit(const MakehumanData& data, const TrackingTopology& top
   worker();
   for (std::thread& t : pool) t.join();
 
-  if (!options.records_path.empty()) writeRecords(options.records_path, records);
+  if (records_file.is_open()) writeRecords(options.records_path, records_file, records);
   FitEvaluation evaluation;
   evaluation.subjects = static_cast<int>(subjects.size());
   std::map<std::string, std::map<std::string, std::map<std::string, std::vector<const Record*>>>>

@@ -51,8 +51,9 @@ struct FitEvaluationOptions {
   bool naked = false;
   int threads = 1;  // subjects fitted in parallel (each fit on one core)
   // When set, each subject's case is written there as a fit file `embody fit` reads
-  // (subject<i>_<case>/fit.json: floor and person height given, the strongest used) with
-  // truth.json beside it (measurements, focal lengths).
+  // (subject<i>_<case>/fit.json: floor and person height given, the strongest used, and
+  // the intrinsics with intrinsics_given) with truth.json beside it (measurements, focal
+  // lengths).
   std::filesystem::path dump_dir;
   // When set, one JSON object per fit is written there, a line each (subject, case,
   // scale, variant, the truth's stature and weight, the signed errors).

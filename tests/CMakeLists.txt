@@ -111,7 +111,11 @@ add_test(NAME apps_eval_fit_unknown_case COMMAND embody eval fit --cases frontal
 set_tests_properties(apps_eval_fit_unknown_case PROPERTIES PASS_REGULAR_EXPRESSION "error: eval fit: unknown case \"nope\"")
 add_test(NAME apps_eval_fit_unknown_scale COMMAND embody eval fit --scales floor,metres)
 set_tests_properties(apps_eval_fit_unknown_scale PROPERTIES PASS_REGULAR_EXPRESSION "error: eval fit: unknown scale reference \"metres\"")
-# Every command-line test takes well under a second (the bundled replay: a few).
+add_test(NAME apps_eval_fit_records_unwritable
+  COMMAND embody eval fit --subjects 1 --cases frontal --records /nonexistent/records.jsonl)
+set_tests_properties(apps_eval_fit_records_unwritable PROPERTIES
+  PASS_REGULAR_EXPRESSION "error: eval fit: cannot write the records file /nonexistent/records.jsonl")
+# Every command-line test takes about a second at most (the bundled replay: a few).
 get_property(tests DIRECTORY PROPERTY TESTS)
 list(FILTER tests INCLUDE REGEX "^apps_")
 set_tests_properties(${tests} PROPERTIES LABELS "apps;fast")
