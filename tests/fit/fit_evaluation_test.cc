@@ -114,7 +114,7 @@ double facingDeg(const BilinearModel& model, const Vertices& in_camera) {
 // The start faces a standing person the way they face. The mean body stands in the rest
 // pose, arms and legs apart; a person's hang closer, and a body turned 40 degrees brings
 // them in, in the markers and the footprint both: before the start left the limbs out,
-// the eval's frontal views started 40 degrees off on average against a truth within 20.
+// the eval's naked frontal views started 31 degrees off on average (13 now).
 TEST(FitEvaluationTest, TheStartFacesAStandingPersonTheWayTheyFace) {
   EMBODY_REQUIRE_MAKEHUMAN();
   EMBODY_REQUIRE_DEFAULT_MODEL();
@@ -143,14 +143,14 @@ TEST(FitEvaluationTest, TheStartFacesAStandingPersonTheWayTheyFace) {
     const Eigen::Isometry3d& T = fit.images[0].camera.cam_from_world;
     const Vertices in_camera =
         (fit.images[0].mesh * T.linear().transpose()).rowwise() + T.translation().transpose();
-    const double error =
-        std::abs(facingDeg(model, in_camera) - facingDeg(model, scene.posed_tracking));
+    const double turn = facingDeg(model, in_camera) - facingDeg(model, scene.posed_tracking);
+    const double error = std::abs(std::remainder(turn, 360.0));
     std::cout << o.pose << ", camera at " << o.azimuth_deg << " degrees: facing " << error
               << " degrees off\n";
     worst = std::max(worst, error);
     sum += error;
   }
-  // Measured: 10 degrees on average, 17.5 at worst (the rest pose's limbs in: 33 and 70).
+  // Measured: 13 degrees on average, 19 at worst (the rest pose's limbs in: 33 and 70).
   EXPECT_LT(sum / subjects.size(), 15.0);
   EXPECT_LT(worst, 25.0);
 }
