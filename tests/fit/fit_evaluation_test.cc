@@ -46,7 +46,7 @@ TEST(FitEvaluationTest, ReportsTheFitBesideTheModelsFloor) {
   const std::filesystem::path dump = std::filesystem::path(::testing::TempDir()) / "eval_dump";
   std::filesystem::remove_all(dump);
   options.dump_dir = dump;
-  options.records_path = dump / "records.jsonl";
+  options.records_path = std::filesystem::path(::testing::TempDir()) / "eval_records.jsonl";
   const TrackingTopology topology = defaultTopology();
   const FitEvaluation dressed = evaluateFit(testing::makehuman(), topology, model, options);
   ASSERT_EQ(dressed.failures.size(), 0u);
