@@ -44,21 +44,8 @@ void scaleAbout(Vertices& mesh, const Eigen::Vector3d& point, double factor) {
 
 // The start leaves the limbs out (startOrthographic): the rest pose's arms and legs stand
 // apart, and a person's rarely do.
-bool isLegMarker(Marker marker) {
-  switch (marker) {
-    case Marker::kLeftKnee:
-    case Marker::kRightKnee:
-    case Marker::kLeftAnkle:
-    case Marker::kRightAnkle:
-    case Marker::kLeftFoot:
-    case Marker::kRightFoot:
-      return true;
-    default:
-      return false;
-  }
-}
-
-bool isArmMarker(Marker marker) {
+enum class Limb { kNone, kArm, kLeg };
+Limb limbOf(Marker marker) {
   switch (marker) {
     case Marker::kLeftElbow:
     case Marker::kRightElbow:
@@ -66,11 +53,23 @@ bool isArmMarker(Marker marker) {
     case Marker::kRightWrist:
     case Marker::kLeftHand:
     case Marker::kRightHand:
-      return true;
+      return Limb::kArm;
+    case Marker::kLeftKnee:
+    case Marker::kRightKnee:
+    case Marker::kLeftAnkle:
+    case Marker::kRightAnkle:
+    case Marker::kLeftFoot:
+    case Marker::kRightFoot:
+      return Limb::kLeg;
     default:
-      return false;
+      return Limb::kNone;
   }
 }
+
+// Each arm from the shoulder out.
+constexpr std::array<std::array<Marker, 4>, 2> kArms{
+    {{Marker::kLeftShoulder, Marker::kLeftElbow, Marker::kLeftWrist, Marker::kLeftHand},
+     {Marker::kRightShoulder, Marker::kRightElbow, Marker::kRightWrist, Marker::kRightHand}}};
 
 double distanceToSegment(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
                          const Eigen::Vector3d& b) {
@@ -107,12 +106,8 @@ Triangles armlessTriangles(const BilinearModel& model, const Vertices& mesh) {
     segments.push_back({at(knee), at(ankle), false});
     segments.push_back({at(ankle), at(foot), false});
   }
-  for (const auto& [shoulder, elbow, wrist, hand] :
-       {std::array{M::kLeftShoulder, M::kLeftElbow, M::kLeftWrist, M::kLeftHand},
-        std::array{M::kRightShoulder, M::kRightElbow, M::kRightWrist, M::kRightHand}}) {
-    segments.push_back({at(shoulder), at(elbow), true});
-    segments.push_back({at(elbow), at(wrist), true});
-    segments.push_back({at(wrist), at(hand), true});
+  for (const std::array<Marker, 4>& arm : kArms) {
+    for (int j = 0; j + 1 < 4; ++j) segments.push_back({at(arm[j]), at(arm[j + 1]), true});
   }
   std::vector<bool> arm(mesh.rows());
   for (int v = 0; v < mesh.rows(); ++v) {
@@ -251,9 +246,9 @@ struct ImageFitter::Impl {
       left_ankle = bodyPoint(m, Marker::kLeftFoot);
       right_ankle = bodyPoint(m, Marker::kRightFoot);
     }
-    Vertices mean;
-    m.synthesize(m.meanShape(), m.restPose(), workspace, mean);
-    armless = armlessTriangles(m, mean);
+    m.synthesize(m.meanShape(), m.restPose(), workspace, mean_body);
+    armless = armlessTriangles(m, mean_body);
+    if (m.hasMeasurementRegressor()) height = m.heightRegression();
   }
 
   static std::vector<std::pair<int, int>> uniqueEdges(const Triangles& triangles) {
@@ -290,7 +285,7 @@ struct ImageFitter::Impl {
   std::vector<Eigen::Vector2d> pixels;
   std::vector<double> weights;
   std::vector<double> weights_x;  // the start's, of the markers' image x
-  Vertices mean_body;
+  Vertices mean_body;             // the mean shape in the rest pose, the start's body
   // The mean body's triangles off its arms (empty: the model cannot place the joints),
   // for scoring the start without the rest pose's arms.
   Triangles armless;
@@ -300,7 +295,7 @@ struct ImageFitter::Impl {
   // The regressed stature is affine in x, h(x) = a . x + b: a heavily weighted row
   // w (a . x + b - height)^2 added to the shape evidence holds it at `height`.
   void holdHeight(double height_m);
-  BilinearModel::AffineHeight height;  // model.heightRegression(), cached
+  BilinearModel::AffineHeight height;  // model.heightRegression(), when it has one
 
   void prepareImage(ImageState& s, const FitImage& image, int index, const ImageFitOptions& o);
   void startOrthographic(ImageState& s, const ImageFitOptions& o);
@@ -390,9 +385,7 @@ void ImageFitter::Impl::prepareImage(ImageState& s, const FitImage& image, int i
 void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& o) {
   const cv::Size size = s.input->image.size();
   int off_limbs = 0;
-  for (const ImageMarker& m : s.markers) {
-    off_limbs += isArmMarker(m.marker) || isLegMarker(m.marker) ? 0 : 1;
-  }
+  for (const ImageMarker& m : s.markers) off_limbs += limbOf(m.marker) == Limb::kNone ? 1 : 0;
   const bool trunk = armless.rows() > 0 && off_limbs >= 4;
   points_3d.clear();
   pixels.clear();
@@ -401,11 +394,12 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
   std::array<std::optional<Eigen::Vector2d>, kMarkerCount> given;
   for (size_t i = 0; i < s.markers.size(); ++i) {
     given[static_cast<int>(s.markers[i].marker)] = s.markers[i].pixel;
-    if (trunk && isArmMarker(s.markers[i].marker)) continue;
+    const Limb limb = limbOf(s.markers[i].marker);
+    if (trunk && limb == Limb::kArm) continue;
     points_3d.push_back(s.points[i].evaluate(mean_body));
     pixels.push_back(s.markers[i].pixel);
     weights.push_back(s.markers[i].confidence);
-    weights_x.push_back(trunk && isLegMarker(s.markers[i].marker) ? 0.0 : weights.back());
+    weights_x.push_back(trunk && limb == Limb::kLeg ? 0.0 : weights.back());
   }
   Eigen::AlignedBox2d extent;
   for (const Eigen::Vector2d& p : pixels) extent.extend(p);
@@ -422,11 +416,9 @@ void ImageFitter::Impl::startOrthographic(ImageState& s, const ImageFitOptions& 
     }
     const int thickness = std::max(3, static_cast<int>(std::lround(0.08 * extent_px)));
     using M = Marker;
-    for (const auto& chain :
-         {std::array{M::kLeftShoulder, M::kLeftElbow, M::kLeftWrist, M::kLeftHand},
-          std::array{M::kRightShoulder, M::kRightElbow, M::kRightWrist, M::kRightHand}}) {
+    for (const std::array<Marker, 4>& arm : kArms) {
       std::optional<cv::Point> previous;
-      for (Marker m : chain) {
+      for (Marker m : arm) {
         const std::optional<Eigen::Vector2d>& p = given[static_cast<int>(m)];
         if (!p) continue;
         const cv::Point point(static_cast<int>(std::lround(p->x())),
@@ -731,7 +723,6 @@ void ImageFitter::Impl::match(ImageState& s, const ImageFitOptions& o) {
 }
 
 void ImageFitter::Impl::holdHeight(double height_m) {
-  if (height.gradient.size() != model.shapeComponentCount()) height = model.heightRegression();
   const double a2 = std::max(height.gradient.squaredNorm(), 1e-300);
   const double w = 1e4 * std::max(1e-12, evidence.information.diagonal().mean()) / a2;
   evidence.information.noalias() += w * height.gradient * height.gradient.transpose();
@@ -917,7 +908,6 @@ ImageFitResult ImageFitter::fitOnce(const std::vector<FitImage>& images,
   m.laplace.setOptions(options.laplace);
   ImageFitResult result;
   result.x = model.meanShape();
-  model.synthesize(result.x, model.restPose(), m.workspace, m.mean_body);
 
   std::vector<ImageState> states(images.size());
   for (size_t i = 0; i < images.size(); ++i) {

@@ -32,7 +32,9 @@ void ModelRefinementOptions::Check() const {
 }
 
 struct ModelRefiner::Impl {
-  explicit Impl(const BilinearModel& m) : model(m) {}
+  explicit Impl(const BilinearModel& m) : model(m) {
+    if (m.hasMeasurementRegressor()) height = m.heightRegression();
+  }
   // Each image's local parameters: rotation vector, translation, log of the focal
   // length's scale, then the shape and pose columns.
   static constexpr int kRigid = 7;
@@ -58,7 +60,7 @@ struct ModelRefiner::Impl {
   Eigen::MatrixXd H;
   Eigen::VectorXd g, delta;
   Eigen::Matrix<double, 3, Eigen::Dynamic> dX;
-  BilinearModel::AffineHeight height;  // model.heightRegression(), cached
+  BilinearModel::AffineHeight height;  // model.heightRegression(), when it has one
   double lambda = 1e-3;                // the damping, relative to the normal matrix's diagonal
 
   int ns() const { return static_cast<int>(shape_columns.size()); }
@@ -266,8 +268,6 @@ RefinementStep ModelRefiner::step(std::vector<RefinementImage>& images, ShapeCoe
     if (!model.hasMeasurementRegressor()) {
       throw Error("ModelRefiner::step: a person's height needs the model's measurement regressor");
     }
-    if (m.height.gradient.size() != model.shapeComponentCount())
-      m.height = model.heightRegression();
   }
   m.select(o);
   constexpr int kRigid = Impl::kRigid;
