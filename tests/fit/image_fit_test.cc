@@ -297,7 +297,7 @@ TEST(ImageFitTest, ANearWideViewIsNotPulledToThePriorsLens) {
             std::abs(heavy.images[0].camera.K(0, 0) - truth_px));
   EXPECT_LT(std::abs(weak.measurements->height_m - truth_m),
             std::abs(heavy.measurements->height_m - truth_m));
-  EXPECT_NEAR(weak.measurements->height_m, truth_m, 0.10);  // 7.6 cm short measured
+  EXPECT_NEAR(weak.measurements->height_m, truth_m, 0.10);  // 5.5 cm short measured
 }
 
 // Without a mask the fit segments the image itself (the markers' fit seeds GrabCut): the
