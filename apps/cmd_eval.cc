@@ -332,13 +332,25 @@ nlohmann::json fitErrorsJson(const FitErrors& e, const std::string& case_name) {
 }
 
 void printFitRow(const std::string& label, const FitErrors& e) {
-  std::printf(
-      "| %s | %.2f (%+.1f) | %.2f (%+.1f) | %.2f (%+.1f) | %.1f | %.1f | %.1f | %.1f | %.3f | "
-      "%.1f | %.2f | %d%s |\n",
-      label.c_str(), e.height_cm, e.height_cm_bias, e.weight_kg, e.weight_kg_bias, e.girth_cm,
-      e.girth_cm_bias, e.girth_ratio_pct, e.vertex_mm, e.vertex_mm_scaled, e.posed_mm, e.iou,
-      e.focal_pct, e.seconds, e.fits,
-      e.failures ? (" (" + std::to_string(e.failures) + " failed)").c_str() : "");
+  // A figure a row has no value for (a reference that estimates no weight, say): "-".
+  auto cell = [](const char* format, double v) {
+    if (!std::isfinite(v)) return std::string("-");
+    char text[32];
+    std::snprintf(text, sizeof text, format, v);
+    return std::string(text);
+  };
+  auto withBias = [&](double mae, double bias) {
+    return std::isfinite(mae) ? cell("%.2f", mae) + " (" + cell("%+.1f", bias) + ")" : "-";
+  };
+  std::printf("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %d%s |\n", label.c_str(),
+              withBias(e.height_cm, e.height_cm_bias).c_str(),
+              withBias(e.weight_kg, e.weight_kg_bias).c_str(),
+              withBias(e.girth_cm, e.girth_cm_bias).c_str(),
+              cell("%.1f", e.girth_ratio_pct).c_str(), cell("%.1f", e.vertex_mm).c_str(),
+              cell("%.1f", e.vertex_mm_scaled).c_str(), cell("%.1f", e.posed_mm).c_str(),
+              cell("%.3f", e.iou).c_str(), cell("%.1f", e.focal_pct).c_str(),
+              cell("%.2f", e.seconds).c_str(), e.fits,
+              e.failures ? (" (" + std::to_string(e.failures) + " failed)").c_str() : "");
 }
 
 int runEvalFit(const FitEvalArgs& args) {

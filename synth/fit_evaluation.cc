@@ -229,6 +229,30 @@ void fitOne(const SubjectJob& job, ImageFitter& fitter, const std::vector<EvalSc
   out.push_back(r);
 }
 
+}  // namespace
+
+double floorMetrologyHeight(const EvalScene& scene, double focal_px) {
+  const Eigen::Vector3d down = scene.floor.downInCamera();
+  const Vertices& v = scene.posed_tracking;  // camera frame
+  Eigen::Index top = 0, bottom = 0;
+  (v * down).maxCoeff(&bottom);
+  (v * down).minCoeff(&top);
+  const Eigen::Matrix3d& K = scene.camera.K;
+  auto ray = [&](const Eigen::Vector3d& point) {
+    const Eigen::Vector2d px = (K * point).hnormalized();
+    return Eigen::Vector3d((px.x() - K(0, 2)) / focal_px, (px.y() - K(1, 2)) / focal_px, 1.0);
+  };
+  const Eigen::Vector3d to_foot = ray(v.row(bottom).transpose());
+  const Eigen::Vector3d foot = scene.floor.camera_height_m / to_foot.dot(down) * to_foot;
+  // mu * to_head + s * down = foot: s is how far the head is above the foot along up.
+  const Eigen::Vector3d to_head = ray(v.row(top).transpose());
+  Eigen::Matrix<double, 3, 2> A;
+  A << to_head, down;
+  return A.colPivHouseholderQr().solve(foot)(1);
+}
+
+namespace {
+
 void dumpCase(const SubjectJob& job, const std::vector<EvalScene>& scenes, int index,
               const std::string& name) {
   const std::filesystem::path dir =
@@ -313,6 +337,27 @@ void runSubject(const SubjectJob& job, const Subject& subject, int index,
             silhouetteIoU(footprint, scene.image.mask, scene.image.valid_region) / scenes.size();
       }
       out.push_back(best);
+    }
+    // What the focal length costs on the floor: the stature single-view metrology gives
+    // with the true image and floor and the fit's lens prior as the focal length, against
+    // the same with the true focal length (one mean over a case's images).
+    const double prior_35mm = job.options.fit.perspective.focal_prior_35mm;
+    if (std::find(job.scales.begin(), job.scales.end(), ScaleReference::kFloor) !=
+            job.scales.end() &&
+        !job.options.intrinsics_given && prior_35mm > 0 && name != "occluded") {
+      Record r;
+      r.subject = index;
+      r.case_name = name;
+      r.scale = scaleReferenceName(ScaleReference::kFloor);
+      r.variant = "metrology_prior_lens";
+      r.height_cm = 0;
+      for (const EvalScene& scene : scenes) {
+        const double at_prior =
+            floorMetrologyHeight(scene, focalPxFrom35mm(prior_35mm, scene.camera.width));
+        r.height_cm +=
+            100 * (at_prior - floorMetrologyHeight(scene, scene.camera.K(0, 0))) / scenes.size();
+      }
+      out.push_back(r);
     }
     for (ScaleReference scale : job.scales) {
       Record r;

@@ -29,6 +29,8 @@
 
 namespace embody {
 
+struct EvalScene;  // synth/fit_eval_scene.h
+
 inline constexpr std::array<const char*, 6> kFitEvaluationCases{
     "frontal", "unknown_focal", "multi4", "occluded", "loose_clothes", "auto_segmentation"};
 
@@ -87,11 +89,21 @@ struct FitErrors {
 struct FitEvaluation {
   int subjects = 0;
   // [case][scale reference name]; [variant][case][scale] for the comparisons
-  // ("orthographic_only", "markers_only", "symmetric", "independent", "paper_loop").
+  // ("orthographic_only", "markers_only", "symmetric", "independent", "paper_loop") and
+  // the references ("projected_truth"; "metrology_prior_lens": floorMetrologyHeight at
+  // the fit's lens prior less the same at the true focal length, height only).
   std::map<std::string, std::map<std::string, FitErrors>> cases;
   std::map<std::string, std::map<std::string, std::map<std::string, FitErrors>>> comparisons;
   std::vector<std::string> failures;  // "subject 3, multi4, floor: <message>"
 };
+
+// Single-view metrology on the floor: the height above the floor of the true posed body's
+// highest point (along gravity), from the exact image of it and of its lowest point, the
+// true floor and a camera of focal length `focal_px` (the true camera's principal point
+// and square pixels): the lowest point's ray meets the floor, the highest point's ray is
+// met on the vertical through that foot (least squares). What the image and the floor say
+// about the stature when the focal length is taken to be `focal_px`.
+double floorMetrologyHeight(const EvalScene& scene, double focal_px);
 
 // `topology`: the model's (the database's it was trained on). `progress(done, total)`
 // after each subject. Throws embody::Error on bad options or an unknown case name.

@@ -42,9 +42,12 @@ struct ModelRefinementOptions {
   // for a silhouette that is the body's).
   double silhouette_inside_weight = 0.1;
   // Priors: a coefficient one prior deviation from the mean costs this many squared
-  // marker sigmas (the shape's is weak: the mean shape's stature is not the person's).
+  // marker sigmas. The shape's carries what a view cannot see: a frontal view shows the
+  // width, and the depth that goes with it comes from the prior's correlations (measured,
+  // docs/image-fit.md: 20 dressed frontal views with the person's height given, weight
+  // 9.3 kg off at 0.1, 6.8 at 1, 6.9 at 2).
   double pose_prior_weight = 1.0;
-  double shape_prior_weight = 0.1;
+  double shape_prior_weight = 1.0;
   // The floor (RefinementImage::floor): the mean of the contact vertices' squared
   // distances to its plane in units of floor_sigma_m weighs as much as all markers.
   double floor_sigma_m = 0.01;

@@ -115,6 +115,38 @@ double facingDeg(const BilinearModel& model, const Vertices& in_camera) {
 // pose, arms and legs apart; a person's hang closer, and a body turned 40 degrees brings
 // them in, in the markers and the footprint both: before the start left the limbs out,
 // the eval's naked frontal views started 31 degrees off on average (13 now).
+// The "metrology_prior_lens" reference: at the true focal length the image and the floor
+// give the body's height; a camera tilted down reads a shorter focal length as a taller
+// person (the horizon's image, f tan(tilt) above the centre, comes nearer the feet).
+TEST(FitEvaluationTest, FloorMetrologyReadsTheHeightAtTheTrueFocalLength) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  if (!std::filesystem::exists(defaultDatabasePath())) GTEST_SKIP() << "no default database";
+  const BilinearModel& model = *loadedDefaultModel();
+  PopulationOptions population;
+  population.subjects = 1;
+  population.seed = 2026;
+  const std::vector<Subject> subjects = samplePopulation(testing::makehuman(), population);
+  const TrackingTopology topology = defaultTopology();
+  EvalSceneRenderer renderer(testing::makehuman(), topology, model.markers());
+  EvalSceneOptions o;
+  o.pose = "standing02";
+  o.camera_height_m = 1.5;  // looking down at 0.9 m: about 8 degrees
+  const EvalScene scene = renderer.render(subjects[0], o);
+  const Eigen::VectorXd below = scene.posed_tracking * scene.floor.downInCamera();
+  const double height = scene.floor.camera_height_m - below.minCoeff();
+  const double f = scene.camera.K(0, 0);
+  const double at_truth = floorMetrologyHeight(scene, f);
+  const double short_lens = floorMetrologyHeight(scene, 0.9 * f);
+  const double long_lens = floorMetrologyHeight(scene, 1.1 * f);
+  std::cout << "highest point " << height << " m above the floor; metrology " << at_truth
+            << " m at the true focal length, " << short_lens << " at 0.9 of it, " << long_lens
+            << " at 1.1\n";
+  EXPECT_NEAR(at_truth, height, 0.015);
+  EXPECT_GT(short_lens, at_truth + 0.01);
+  EXPECT_LT(long_lens, at_truth - 0.01);
+}
+
 TEST(FitEvaluationTest, TheStartFacesAStandingPersonTheWayTheyFace) {
   EMBODY_REQUIRE_MAKEHUMAN();
   EMBODY_REQUIRE_DEFAULT_MODEL();

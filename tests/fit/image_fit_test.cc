@@ -175,20 +175,22 @@ TEST(ImageFitTest, TheFloorFixesTheSize) {
   std::cout << "floor: height " << on_floor.measurements->height_m << " m (truth " << true_height
             << ")\n";
   // The focal length is weakly determined at this distance and the stature follows it
-  // (the horizon's image moves with it): a few centimetres (4.0 measured, the focal
-  // length 6 % short), where the prior's is 6.
-  EXPECT_NEAR(on_floor.measurements->height_m, true_height, 0.045);
+  // (the horizon's image moves with it, FitEvaluationTest.FloorMetrology...): 7.5 cm
+  // measured for this person 6 cm shorter than the mean body, the shape prior (1 since
+  // it held the weight of the eval's subjects 1.3-4.3 kg nearer) pulling the stature
+  // towards the population's and the focal length following it (4.0 cm at 0.1).
+  EXPECT_NEAR(on_floor.measurements->height_m, true_height, 0.09);
 
   // With the intrinsics given the focal length no longer trades against the size: the
   // body, scaled about its feet to the markers' rays at the first perspective camera,
-  // has nearly the true stature (2.1 cm measured; 1.6 with the start that turned the body
-  // to narrow it, which on the eval's 20 subjects cost more than it gained).
+  // has nearly the true stature (3.3 cm measured; 2.1 with the shape prior at 0.1, 1.6
+  // with the start that turned the body to narrow it).
   FitImage calibrated = scene.image;
   calibrated.K = scene.camera.K;
   const ImageFitResult known_camera = fitter.fit({calibrated}, options);
   ASSERT_TRUE(known_camera.measurements);
   std::cout << "floor, intrinsics given: height " << known_camera.measurements->height_m << " m\n";
-  EXPECT_NEAR(known_camera.measurements->height_m, true_height, 0.025);
+  EXPECT_NEAR(known_camera.measurements->height_m, true_height, 0.04);
   // The size step is the loop's (the refinement after it takes both to within millimetres).
   ImageFitOptions loop_only = options;
   loop_only.refinement_steps = 0;
