@@ -1,7 +1,8 @@
 // `embody eval fit` (synth/fit_evaluation.h) on one subject: the figures it reports are
 // consistent with each other, the projected truth is the model's floor, and --naked
-// renders the same scenes without clothes. And the image fit's start on the evaluation's
-// standing people. Needs MakeHuman and the default model.
+// renders the same scenes without clothes. The single-view metrology of its
+// "metrology_prior_lens" reference, and the image fit's start on the evaluation's standing
+// people. Needs MakeHuman and the default model.
 #include "synth/fit_evaluation.h"
 
 #include <gtest/gtest.h>
@@ -111,10 +112,6 @@ double facingDeg(const BilinearModel& model, const Vertices& in_camera) {
   return std::atan2(across.z(), across.x()) * 180.0 / M_PI;
 }
 
-// The start faces a standing person the way they face. The mean body stands in the rest
-// pose, arms and legs apart; a person's hang closer, and a body turned 40 degrees brings
-// them in, in the markers and the footprint both: before the start left the limbs out,
-// the eval's naked frontal views started 31 degrees off on average (13 now).
 // The "metrology_prior_lens" reference: at the true focal length the image and the floor
 // give the body's height; a camera tilted down reads a shorter focal length as a taller
 // person (the horizon's image, f tan(tilt) above the centre, comes nearer the feet).
@@ -147,6 +144,10 @@ TEST(FitEvaluationTest, FloorMetrologyReadsTheHeightAtTheTrueFocalLength) {
   EXPECT_LT(long_lens, at_truth - 0.01);
 }
 
+// The start faces a standing person the way they face. The mean body stands in the rest
+// pose, arms and legs apart; a person's hang closer, and a body turned 40 degrees brings
+// them in, in the markers and the footprint both: before the start left the limbs out,
+// the eval's naked frontal views started 31 degrees off on average (13 now).
 TEST(FitEvaluationTest, TheStartFacesAStandingPersonTheWayTheyFace) {
   EMBODY_REQUIRE_MAKEHUMAN();
   EMBODY_REQUIRE_DEFAULT_MODEL();
