@@ -15,6 +15,7 @@
 #include "core/random.h"
 #include "synth/fit_eval_scene.h"
 #include "synth/population.h"
+#include "tracker/image_camera.h"
 #include "tracker/model_silhouette.h"
 
 namespace embody {
@@ -237,17 +238,20 @@ double floorMetrologyHeight(const EvalScene& scene, double focal_px) {
   Eigen::Index top = 0, bottom = 0;
   (v * down).maxCoeff(&bottom);
   (v * down).minCoeff(&top);
-  const Eigen::Matrix3d& K = scene.camera.K;
-  auto ray = [&](const Eigen::Vector3d& point) {
-    const Eigen::Vector2d px = (K * point).hnormalized();
-    return Eigen::Vector3d((px.x() - K(0, 2)) / focal_px, (px.y() - K(1, 2)) / focal_px, 1.0);
+  // The true image (the posed body is in the camera's frame) read by a camera of the
+  // other focal length.
+  ImageCamera truth = ImageCamera::perspective(scene.camera);
+  truth.cam_from_world = Eigen::Isometry3d::Identity();
+  ImageCamera assumed = truth;
+  assumed.K(0, 0) = assumed.K(1, 1) = focal_px;
+  auto ray = [&](Eigen::Index vertex) {
+    return assumed.ray(truth.project(v.row(vertex).transpose())).direction;
   };
-  const Eigen::Vector3d to_foot = ray(v.row(bottom).transpose());
+  const Eigen::Vector3d to_foot = ray(bottom);
   const Eigen::Vector3d foot = scene.floor.camera_height_m / to_foot.dot(down) * to_foot;
   // mu * to_head + s * down = foot: s is how far the head is above the foot along up.
-  const Eigen::Vector3d to_head = ray(v.row(top).transpose());
   Eigen::Matrix<double, 3, 2> A;
-  A << to_head, down;
+  A << ray(top), down;
   return A.colPivHouseholderQr().solve(foot)(1);
 }
 

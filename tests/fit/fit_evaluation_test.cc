@@ -112,6 +112,25 @@ double facingDeg(const BilinearModel& model, const Vertices& in_camera) {
   return std::atan2(across.z(), across.x()) * 180.0 / M_PI;
 }
 
+PopulationOptions heldOut(int count) {
+  PopulationOptions population;
+  population.subjects = count;
+  population.seed = 2026;  // the evaluation's
+  return population;
+}
+
+// The first `count` subjects of the evaluation's held-out population and its renderer
+// (which keeps the topology, so it lives here too).
+struct EvalWorld {
+  EvalWorld(const BilinearModel& model, int count)
+      : topology(defaultTopology()),
+        subjects(samplePopulation(testing::makehuman(), heldOut(count))),
+        renderer(testing::makehuman(), topology, model.markers()) {}
+  TrackingTopology topology;
+  std::vector<Subject> subjects;
+  EvalSceneRenderer renderer;
+};
+
 // The "metrology_prior_lens" reference: at the true focal length the image and the floor
 // give the body's height; a camera tilted down reads a shorter focal length as a taller
 // person (the horizon's image, f tan(tilt) above the centre, comes nearer the feet).
@@ -120,16 +139,11 @@ TEST(FitEvaluationTest, FloorMetrologyReadsTheHeightAtTheTrueFocalLength) {
   EMBODY_REQUIRE_DEFAULT_MODEL();
   if (!std::filesystem::exists(defaultDatabasePath())) GTEST_SKIP() << "no default database";
   const BilinearModel& model = *loadedDefaultModel();
-  PopulationOptions population;
-  population.subjects = 1;
-  population.seed = 2026;
-  const std::vector<Subject> subjects = samplePopulation(testing::makehuman(), population);
-  const TrackingTopology topology = defaultTopology();
-  EvalSceneRenderer renderer(testing::makehuman(), topology, model.markers());
+  EvalWorld world(model, 1);
   EvalSceneOptions o;
   o.pose = "standing02";
   o.camera_height_m = 1.5;  // looking down at 0.9 m: about 8 degrees
-  const EvalScene scene = renderer.render(subjects[0], o);
+  const EvalScene scene = world.renderer.render(world.subjects[0], o);
   const Eigen::VectorXd below = scene.posed_tracking * scene.floor.downInCamera();
   const double height = scene.floor.camera_height_m - below.minCoeff();
   const double f = scene.camera.K(0, 0);
@@ -153,12 +167,8 @@ TEST(FitEvaluationTest, TheStartFacesAStandingPersonTheWayTheyFace) {
   EMBODY_REQUIRE_DEFAULT_MODEL();
   if (!std::filesystem::exists(defaultDatabasePath())) GTEST_SKIP() << "no default database";
   const BilinearModel& model = *loadedDefaultModel();
-  PopulationOptions population;
-  population.subjects = 4;
-  population.seed = 2026;
-  const std::vector<Subject> subjects = samplePopulation(testing::makehuman(), population);
-  const TrackingTopology topology = defaultTopology();  // the renderer keeps it
-  EvalSceneRenderer renderer(testing::makehuman(), topology, model.markers());
+  EvalWorld world(model, 4);
+  const std::vector<Subject>& subjects = world.subjects;
   ImageFitter fitter(model);
   ImageFitOptions start;  // the orthographic start and one iteration
   start.max_iterations = start.orthographic_iterations = 1;
@@ -171,7 +181,7 @@ TEST(FitEvaluationTest, TheStartFacesAStandingPersonTheWayTheyFace) {
     o.pose = poses[i];
     o.azimuth_deg = -15.0 + 10.0 * i;
     o.seed = 7 + i;
-    const EvalScene scene = renderer.render(subjects[i], o);
+    const EvalScene scene = world.renderer.render(subjects[i], o);
     const ImageFitResult fit = fitter.fit({scene.image}, start);
     const Eigen::Isometry3d& T = fit.images[0].camera.cam_from_world;
     const Vertices in_camera =
