@@ -10,6 +10,7 @@ Command addReplayCommand(CLI::App& app);
 Command addTrainCommand(CLI::App& app);
 Command addEvalCommand(CLI::App& app);
 Command addFitCommand(CLI::App& app);
+Command addDevicesCommand(CLI::App& app);
 
 namespace {
 std::vector<Command>& commands() {
@@ -26,6 +27,7 @@ void registerCommands(CLI::App& app) {
   commands().push_back(addEvalCommand(app));
   commands().push_back(addFitCommand(app));
   commands().push_back(addInfoCommand(app));
+  commands().push_back(addDevicesCommand(app));
 }
 
 int runSelected(CLI::App& app) {

@@ -1,8 +1,8 @@
 // Public header of embody_capture.
 // The capture layer's one public interface: a FrameSource hands out BGR frames one at a
 // time, whatever produces them (a recording being replayed, a video file, a folder of
-// images, a V4L2 camera). Failures of a device or stream come back as a CaptureStatus
-// value with a reason; nothing throws across this boundary.
+// images, a V4L2 or libcamera camera). Failures of a device or stream come back as a
+// CaptureStatus value with a reason; nothing throws across this boundary.
 //
 // No OpenCV-videoio, V4L2 or libcamera type appears here: the implementations live in
 // their own .cc units behind the factories below.
@@ -100,5 +100,43 @@ CaptureStatus openLibcamera(const std::string& camera_id, int width, int height,
 // The ids of the cameras libcamera sees now; empty when there is none or when built
 // without libcamera.
 std::vector<std::string> listLibcameraCameras();
+
+// One way a camera can stream: a pixel format at one frame size, with the rates offered.
+struct CameraFormat {
+  // A V4L2 FourCC such as "YUYV" or "MJPG", or libcamera's format name ("YUYV", "NV12",
+  // "MJPEG"). Not every listed format is one embody converts (see openV4l2/openLibcamera).
+  std::string pixel_format;
+  int width = 0;  // pixels; 0 (with height) when the device lists no sizes for the format
+  int height = 0;
+  // Frames per second, as the device lists them (often highest first). Empty when it does
+  // not say, or gives a range instead of discrete rates (libcamera never says here).
+  std::vector<double> fps;
+};
+
+struct CameraDescription {
+  // What openCamera() (and --camera) accepts: "/dev/video0" or "libcamera:<id>".
+  std::string name;
+  std::string backend;  // "v4l2" or "libcamera"
+  std::string label;    // the card (V4L2) or model (libcamera) name, for people
+  // Every format at every size the device lists. A V4L2 driver giving a stepwise or
+  // continuous size range is listed at its smallest and its largest size.
+  std::vector<CameraFormat> formats;
+};
+
+// The cameras on this machine now: the V4L2 nodes /dev/video<N> (in the order of N) that
+// capture video and stream (metadata and output nodes are left out), then the cameras
+// libcamera sees. libcamera's UVC handler sees a USB webcam too, so one webcam can be
+// listed twice, once per backend; either name opens it. A node that cannot be opened
+// (no permission: not in group video, say) is left out. Never throws; empty when there is none.
+std::vector<CameraDescription> listCameras();
+
+// Opens a camera by the name listCameras() gives it: "/dev/..." is openV4l2, "libcamera:ID"
+// is openLibcamera(ID) ("libcamera:" alone: libcamera's first camera), and "" or "auto"
+// the first camera in listCameras()' order (V4L2 first) that opens: kNotFound when there
+// is none, kUnsupported with every camera's refusal when none opens. width, height
+// (pixels) and fps are the request, as for those two. Any other spec is kBadArgument
+// naming it and the accepted forms.
+CaptureStatus openCamera(const std::string& spec, int width, int height, double fps,
+                         std::unique_ptr<FrameSource>& out);
 
 }  // namespace embody

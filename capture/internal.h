@@ -75,6 +75,11 @@ class LiveFrameCounter {
   int bad_in_a_row_ = 0;
 };
 
+// The cameras libcamera sees, for listCameras() (libcamera_source.cc): names
+// "libcamera:<id>", the Viewfinder stream's formats and sizes, no rates. Empty when there
+// is none or when built without libcamera; never throws.
+std::vector<CameraDescription> describeLibcameraCameras();
+
 // A sidecar of a version this build does not read (openRecording maps it to kUnsupported).
 class UnsupportedRecordingError : public Error {
  public:

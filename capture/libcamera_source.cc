@@ -16,6 +16,7 @@
 #include <libcamera/formats.h>
 #include <libcamera/framebuffer.h>
 #include <libcamera/framebuffer_allocator.h>
+#include <libcamera/property_ids.h>
 #include <libcamera/request.h>
 #include <libcamera/stream.h>
 #include <sys/mman.h>
@@ -31,6 +32,7 @@
 #include <map>
 #include <mutex>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 namespace embody {
 namespace {
@@ -451,6 +453,38 @@ std::vector<std::string> listLibcameraCameras() {
   }
 }
 
+std::vector<CameraDescription> capture_internal::describeLibcameraCameras() {
+  std::vector<CameraDescription> cameras;
+  try {
+    std::string error;
+    const std::shared_ptr<lc::CameraManager> manager = SharedManager::acquire(error);
+    if (manager == nullptr) return {};
+    for (const std::shared_ptr<lc::Camera>& camera : manager->cameras()) {
+      CameraDescription description;
+      description.name = "libcamera:" + camera->id();
+      description.backend = "libcamera";
+      const std::optional<std::string> model = camera->properties().get(lc::properties::Model);
+      description.label = model && !model->empty() ? *model : camera->id();
+      // Needs no acquire(): a camera in use elsewhere is described all the same.
+      const std::unique_ptr<lc::CameraConfiguration> config =
+          camera->generateConfiguration({lc::StreamRole::Viewfinder});
+      if (config != nullptr && !config->empty()) {
+        const lc::StreamFormats& formats = config->at(0).formats();
+        for (const lc::PixelFormat& format : formats.pixelformats())
+          for (const lc::Size& size : formats.sizes(format))
+            description.formats.push_back({format.toString(),
+                                           static_cast<int>(size.width),
+                                           static_cast<int>(size.height),
+                                           {}});
+      }
+      cameras.push_back(std::move(description));
+    }
+  } catch (const std::exception&) {
+    // What was described before the failure stands.
+  }
+  return cameras;
+}
+
 CaptureStatus openLibcamera(const std::string& camera_id, int width, int height, double fps,
                             std::unique_ptr<FrameSource>& out) {
   out.reset();
@@ -494,6 +528,8 @@ CaptureStatus openLibcamera(const std::string& camera_id, int width, int height,
 namespace embody {
 
 std::vector<std::string> listLibcameraCameras() { return {}; }
+
+std::vector<CameraDescription> capture_internal::describeLibcameraCameras() { return {}; }
 
 CaptureStatus openLibcamera(const std::string& camera_id, int width, int height, double fps,
                             std::unique_ptr<FrameSource>& out) {

@@ -85,7 +85,7 @@ set_tests_properties(fit PROPERTIES COST 3)
 # recording, and a clear error for a missing file.
 add_test(NAME apps_version COMMAND embody --version)
 set_tests_properties(apps_version PROPERTIES PASS_REGULAR_EXPRESSION "^embody ${PROJECT_VERSION}")
-foreach(sub database render replay info train fit)
+foreach(sub database render replay info train fit devices)
   add_test(NAME apps_help_${sub} COMMAND embody ${sub} --help)
   set_tests_properties(apps_help_${sub} PROPERTIES PASS_REGULAR_EXPRESSION "Usage:.*${sub}")
 endforeach()
@@ -93,6 +93,14 @@ add_test(NAME apps_replay_bundled
   COMMAND embody replay ${PROJECT_SOURCE_DIR}/recordings/walk_side.json --json --quiet)
 set_tests_properties(apps_replay_bundled PROPERTIES
   PASS_REGULAR_EXPRESSION "\"frames\":75.*\"silhouette_status\":\\{\"ok\":75\\}")
+# The camera list, on a machine with or without cameras: blocks of name and backend, or
+# the sentence saying there is none; --json one array of {name, ...}, empty or not.
+add_test(NAME apps_devices COMMAND embody devices)
+set_tests_properties(apps_devices PROPERTIES PASS_REGULAR_EXPRESSION
+  "backend: (v4l2|libcamera)|no cameras found \\(looked for /dev/video\\* capture nodes and libcamera cameras\\)")
+add_test(NAME apps_devices_json COMMAND embody devices --json)
+set_tests_properties(apps_devices_json PROPERTIES PASS_REGULAR_EXPRESSION
+  "\\[(\\]|\\{\"name\":\"(/dev/|libcamera:))")
 add_test(NAME apps_help_eval_model COMMAND embody eval model --help)
 set_tests_properties(apps_help_eval_model PROPERTIES PASS_REGULAR_EXPRESSION "Usage:.*model.*--json")
 add_test(NAME apps_train_missing_database COMMAND embody train --database /nonexistent/db.embodydb --out x.embodymd)
