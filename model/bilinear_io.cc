@@ -74,6 +74,12 @@ std::string headerText(const ModelState& m) {
   for (const auto& w : m.keypoints.weights) keypoint_counts.push_back(static_cast<int>(w.size()));
   header["keypoint_names"] = m.keypoints.names;
   header["keypoint_weight_counts"] = keypoint_counts;
+  if (m.rig.empty()) {
+    header["rig"] = nullptr;
+  } else {
+    header["rig"] = rigToJson(m.rig);
+    header["rig"]["node_weights"] = m.rig_nodes.weights;  // [[vertex, weight], ...] per node
+  }
   return header.dump();
 }
 
@@ -165,6 +171,22 @@ HeaderCounts parseHeader(const json& header, uint32_t version, const std::string
     n.part_total = header.at("part_total_variance").get<std::vector<double>>();
     m.shape_total_variance = header.at("shape_total_variance").get<double>();
     n.rebuild_weights = header.at("rebuild_weights").get<bool>();
+    if (version >= 4 && !header.at("rig").is_null()) {
+      const int V = header.at("vertex_count").get<int>();
+      m.rig = rigFromJson(header.at("rig"), V, what);
+      if (m.rig.bone_count != static_cast<int>(m.bone_names.size()))
+        throw Error(what + ": the rig has " + std::to_string(m.rig.bone_count) +
+                    " bones, bone_names " + std::to_string(m.bone_names.size()));
+      m.rig_nodes.weights = header.at("rig")
+                                .at("node_weights")
+                                .get<std::vector<std::vector<std::pair<int, double>>>>();
+      for (const SkeletonRig::Node& node : m.rig.nodes)
+        m.rig_nodes.names.push_back(nodeKeypointName(node.name));
+      if (m.rig_nodes.weights.size() != m.rig.nodes.size())
+        throw Error(what + ": the rig has " + std::to_string(m.rig.nodes.size()) + " nodes and " +
+                    std::to_string(m.rig_nodes.weights.size()) + " node_weights");
+      m.rig_nodes.check(V, what + ": rig.node_weights");
+    }
     if (header.contains("measurement_regressor")) {
       try {
         m.measurements = MeasurementRegressor::fromJson(header.at("measurement_regressor"));

@@ -63,6 +63,9 @@ void ModelState::buildDerived() {
     part.basis_f = part.basis.cast<float>();
     max_part_rows = std::max(max_part_rows, part.basis.rows());
   }
+  if (rig_nodes.size() != static_cast<int>(rig.nodes.size()))
+    throw Error("the rig has " + std::to_string(rig.nodes.size()) + " nodes and " +
+                std::to_string(rig_nodes.size()) + " node regressors");
   // A new identity: workspaces drop the shapes they cached for the model as it was.
   static std::atomic<uint64_t> next_id{0};
   id = ++next_id;
@@ -873,6 +876,23 @@ BilinearModel::AffineHeight BilinearModel::heightRegression() const {
 }
 
 bool BilinearModel::hasKeypointRegressor() const { return !impl_->keypoints.empty(); }
+bool BilinearModel::hasRig() const { return !impl_->rig.empty(); }
+const SkeletonRig& BilinearModel::rig() const { return impl_->rig; }
+
+void BilinearModel::rigNodeRest(const Vertices& rest_mesh, Vertices& node_rest) const {
+  const bilinear::ModelState& m = *impl_;
+  if (m.rig.empty()) throw Error("BilinearModel::rigNodeRest: the model has no rig");
+  if (rest_mesh.rows() != m.template_vertices.rows())
+    throw Error("BilinearModel::rigNodeRest: a mesh of " + std::to_string(rest_mesh.rows()) +
+                " vertices, the model has " + std::to_string(m.template_vertices.rows()));
+  const Eigen::Index N = static_cast<Eigen::Index>(m.rig.nodes.size());
+  if (node_rest.rows() != N) node_rest.resize(N, 3);
+  for (Eigen::Index n = 0; n < N; ++n) {
+    Eigen::Vector3d p = Eigen::Vector3d::Zero();
+    for (const auto& [v, w] : m.rig_nodes.weights[n]) p += w * rest_mesh.row(v).transpose();
+    node_rest.row(n) = p.transpose();
+  }
+}
 const std::vector<std::string>& BilinearModel::keypointNames() const {
   return impl_->keypoints.names;
 }

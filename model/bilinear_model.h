@@ -26,6 +26,7 @@
 #include "core/mesh.h"
 #include "model/database.h"
 #include "model/keypoint_regressor.h"
+#include "model/skeleton_rig.h"
 #include "model/triangle_frames.h"
 
 namespace embody {
@@ -34,7 +35,7 @@ namespace bilinear {
 struct Scratch;
 }  // namespace bilinear
 
-inline constexpr uint32_t kModelVersion = 3;  // reads 2 (no keypoint regressor) and 3
+inline constexpr uint32_t kModelVersion = 4;  // reads 2 (no keypoint regressor), 3 (no rig), 4
 
 // How a subject's shape S_jk is defined from its meshes.
 enum class ShapeDefinition {
@@ -280,6 +281,16 @@ class BilinearModel {
   // sum_i w_i mesh(i), metres. Throws embody::Error when k is out of range or the mesh
   // is not of the model's topology.
   Eigen::Vector3d keypoint(const Vertices& mesh, int k) const;
+
+  // The skeleton rig that posed the training bodies (model/skeleton_rig.h), when the
+  // database had one (version 3, synth's builder): poses a body of this model's topology
+  // by skinning. Absent in older files. rigNodeRest regresses each node's position from
+  // a rest-pose mesh (synthesize(x, restPose())) into `node_rest` (#nodes x 3, resized
+  // only when its size differs); throws embody::Error without a rig or on a mesh not of
+  // the model's topology.
+  bool hasRig() const;
+  const SkeletonRig& rig() const;  // empty without one
+  void rigNodeRest(const Vertices& rest_mesh, Vertices& node_rest) const;
 
   // The file format is docs/bilinear-model.md's. save throws embody::Error naming the
   // file when it cannot be written; load on a wrong magic, an unknown version, a

@@ -111,6 +111,8 @@ struct ModelState {
   MeasurementRegressor measurements;   // empty: none
   std::vector<double> rebuild_weight;  // #F: multipliers of the Poisson areas (empty: 1)
   KeypointRegressor keypoints;         // empty: none
+  SkeletonRig rig;                     // empty: none
+  KeypointRegressor rig_nodes;         // the rig's node positions, one per node, in order
 
   // Derived from the above (at learn and load).
   std::unique_ptr<TriangleTemplate> tmpl;

@@ -1,5 +1,6 @@
 #include "model/database.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -38,6 +39,7 @@ json headerJson(const DatabaseHeader& header) {
   }
   j["present"] = header.present;
   j["keypoint_names"] = header.keypoint_names;
+  j["rig"] = header.rig.empty() ? json(nullptr) : rigToJson(header.rig);
   return j;
 }
 
@@ -79,6 +81,17 @@ std::vector<std::string> keypointNames(const json& j, const fs::path& file) {
     }
   }
   return names;
+}
+
+// A rig's nodes need their positions: one keypoint per node.
+void checkRigKeypoints(const DatabaseHeader& header, const fs::path& file) {
+  for (const SkeletonRig::Node& node : header.rig.nodes) {
+    const std::string name = nodeKeypointName(node.name);
+    if (std::find(header.keypoint_names.begin(), header.keypoint_names.end(), name) ==
+        header.keypoint_names.end())
+      throw Error(file.string() + ": the rig's node '" + node.name + "' has no keypoint '" + name +
+                  "'");
+  }
 }
 
 // Bytes of the whole file the header implies; the reader compares it with the file's
@@ -127,6 +140,13 @@ DatabaseHeader readHeader(std::ifstream& in, const fs::path& file) {
   if (version >= 2) header.keypoint_names = keypointNames(j, file);
   if (header.vertex_count <= 0 || triangle_count <= 0) {
     throw Error(file.string() + ": header has no vertices or triangles");
+  }
+  if (version >= 3 && j.contains("rig") && !j["rig"].is_null()) {
+    header.rig = rigFromJson(j["rig"], header.vertex_count, file.string());
+    if (header.rig.bone_count != static_cast<int>(header.bone_names.size()))
+      throw Error(file.string() + ": the rig has " + std::to_string(header.rig.bone_count) +
+                  " bones, bone_names " + std::to_string(header.bone_names.size()));
+    checkRigKeypoints(header, file);
   }
   if (header.present.size() != header.subjects.size()) {
     throw Error(file.string() + ": 'present' has " + std::to_string(header.present.size()) +
@@ -187,6 +207,14 @@ DatabaseWriter::DatabaseWriter(const fs::path& file, const DatabaseHeader& heade
   }
   if (header.keypoint_names.size() > static_cast<size_t>(kMaxDatabaseKeypoints)) {
     throw Error("database " + file.string() + ": too many keypoints");
+  }
+  if (!header.rig.empty()) {
+    header.rig.check(header.vertex_count, "database " + file.string());
+    if (header.rig.bone_count != static_cast<int>(header.bone_names.size()))
+      throw Error("database " + file.string() + ": the rig has " +
+                  std::to_string(header.rig.bone_count) + " bones, bone_names " +
+                  std::to_string(header.bone_names.size()));
+    checkRigKeypoints(header, file);
   }
   const std::string text = headerJson(header).dump();
   writeTag(impl_->out, kTag);

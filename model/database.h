@@ -1,10 +1,10 @@
 // A registered database: N subjects x M poses of meshes sharing one topology, what the
 // bilinear model learns from. Some (subject, pose) pairs may be missing.
 //
-// File format "EMBODYDB" version 2 (little-endian; version 1, still read, has no
-// keypoint_names and no keypoint blocks):
+// File format "EMBODYDB" version 3 (little-endian; version 2, still read, has no rig;
+// version 1 no keypoint_names and no keypoint blocks either):
 //   char[8]  magic "EMBODYDB"
-//   uint32   version (2)
+//   uint32   version (3)
 //   uint32   header_bytes
 //   char[header_bytes]  JSON header (UTF-8):
 //     units "metres", resolution ("tracking" | "full" | a user's name), vertex_count,
@@ -12,7 +12,10 @@
 //     {id, parameters {...}, measurements {height_m, weight_kg, volume_m3, chest_girth_m,
 //     waist_girth_m, hip_girth_m}, target {...} (what the population asked for)},
 //     present [N][M] of 0/1, seed, generator (free text), keypoint_names [K] (K may be 0:
-//     unique, non-empty names, e.g. COCO's 17 body keypoints, synth/database_builder.h)
+//     unique, non-empty names, e.g. COCO's 17 body keypoints, synth/database_builder.h),
+//     rig (null or absent: none; else model/skeleton_rig.h's rigToJson: the skeleton
+//     that posed the meshes and its skin weights over the stored vertices; each node's
+//     position is then the keypoint named nodeKeypointName(node), so K covers the nodes)
 //   int32    triangles [triangle_count x 3]
 //   int32    full_vertex [vertex_count] (tracking vertex -> full-body vertex; -1 if none)
 //   then for every present pair, subject-major (s = 0..N-1, p = 0..M-1):
@@ -31,10 +34,11 @@
 #include <vector>
 
 #include "core/mesh.h"
+#include "model/skeleton_rig.h"
 
 namespace embody {
 
-inline constexpr uint32_t kDatabaseVersion = 2;
+inline constexpr uint32_t kDatabaseVersion = 3;
 inline constexpr int kMaxDatabaseKeypoints = 4096;  // a sanity bound on K
 
 struct DatabaseSubject {
@@ -56,7 +60,9 @@ struct DatabaseHeader {
   Triangles triangles;
   std::vector<int> full_vertex;
   std::vector<std::string> keypoint_names;  // K; empty: no keypoints (always so in version 1)
-  uint32_t version = kDatabaseVersion;      // the file's (readers set it; writers write 2)
+  // Empty: none (always so before version 3). Else every node's keypoint is named.
+  SkeletonRig rig;
+  uint32_t version = kDatabaseVersion;  // the file's (readers set it; writers write 3)
   int presentCount() const;
 };
 

@@ -3,7 +3,9 @@
 // rest pose, MakeHuman's 37 poses and frames of CMU motion, each done a little
 // differently by every subject (a random rotation of every major joint), as real people
 // do when asked for the same pose. Written in the format of model/database.h, with
-// COCO's 17 keypoints of every pair (body/keypoints.h) as skeleton truth.
+// COCO's 17 keypoints of every pair (body/keypoints.h) as skeleton truth, and the rig that
+// posed them (MakeHuman's skeleton and skin weights, model/skeleton_rig.h) with every
+// node's posed position as a keypoint.
 #pragma once
 
 #include <cstdint>

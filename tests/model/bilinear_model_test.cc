@@ -694,7 +694,10 @@ TEST(KeypointTest, DatabaseKeypointsAreSkeletonTruth) {
   const World& w = world();
   const MakehumanData& data = testing::makehuman();
   ASSERT_EQ(w.db.header.version, kDatabaseVersion);
-  ASSERT_EQ(w.db.header.keypoint_names, cocoKeypointNames());
+  ASSERT_GE(w.db.header.keypoint_names.size(), 17u);  // COCO's, then the rig's nodes
+  ASSERT_EQ(std::vector<std::string>(w.db.header.keypoint_names.begin(),
+                                     w.db.header.keypoint_names.begin() + 17),
+            cocoKeypointNames());
   const int s = 2, p = 5;
   const ShapedBody body = shapeBody(
       data, shapeFromJson(nlohmann::json::parse(w.db.header.subjects[s].parameters_json), "s"));
@@ -809,10 +812,13 @@ TEST(KeypointTest, RegressorIsConvexAndHoldsOnAHeldOutSubject) {
     // Timing printouts (no bound): the fit alone over the training pairs, and all 17
     // keypoints of one mesh.
     std::vector<const Vertices*> meshes, truth;
+    std::vector<Vertices> coco;  // the database's first 17 keypoints; the rig's nodes follow
+    coco.reserve(w.train.size() * kPoses);
     for (int j : w.train) {
       for (int p = 0; p < kPoses; ++p) {
         meshes.push_back(&w.db.meshes[j][p]);
-        truth.push_back(&w.db.keypoints[j][p]);
+        coco.push_back(w.db.keypoints[j][p].topRows(17));
+        truth.push_back(&coco.back());
       }
     }
     const auto t0 = std::chrono::steady_clock::now();
@@ -902,8 +908,8 @@ TEST(KeypointTest, ModelFileKeepsTheRegressorExactlyAndVersion2LoadsWithout) {
   EMBODY_REQUIRE_MAKEHUMAN();
   const World& w = world();
   const fs::path dir = testing::scratchDir();
-  w.model.save(dir / "v3.embodymd");
-  const BilinearModel loaded = BilinearModel::load(dir / "v3.embodymd");
+  w.model.save(dir / "v4.embodymd");
+  const BilinearModel loaded = BilinearModel::load(dir / "v4.embodymd");
   ASSERT_TRUE(loaded.hasKeypointRegressor());
   EXPECT_EQ(loaded.keypointNames(), w.model.keypointNames());
   for (int k = 0; k < 17; ++k) {
@@ -911,9 +917,16 @@ TEST(KeypointTest, ModelFileKeepsTheRegressorExactlyAndVersion2LoadsWithout) {
     EXPECT_EQ(loaded.keypoint(w.db.meshes[kHeldOut][4], k),
               w.model.keypoint(w.db.meshes[kHeldOut][4], k));
   }
-  // Version 2: the same model without the keypoint fields and arrays.
-  ModelBytes m = ModelBytes::parse(fileBytes(dir / "v3.embodymd"));
-  EXPECT_EQ(m.version, 3u);
+  // Version 3: the same model without the rig; version 2 without the keypoint fields and
+  // arrays too.
+  ModelBytes m = ModelBytes::parse(fileBytes(dir / "v4.embodymd"));
+  EXPECT_EQ(m.version, 4u);
+  m.version = 3;
+  m.header.erase("rig");
+  std::ofstream(dir / "v3.embodymd", std::ios::binary) << m.bytes();
+  const BilinearModel v3 = BilinearModel::load(dir / "v3.embodymd");
+  EXPECT_FALSE(v3.hasRig());
+  EXPECT_EQ(v3.keypointWeights(16), w.model.keypointWeights(16));
   size_t keypoint_bytes = 0;
   for (int count : m.header.at("keypoint_weight_counts")) keypoint_bytes += 12 * count;
   ModelBytes v2 = m;
@@ -981,6 +994,102 @@ TEST(KeypointTest, BadKeypointBlocksGiveClearErrors) {
   const int32_t far = w.model.vertexCount() + 5;
   std::memcpy(bad.arrays.data() + last_vertices, &far, 4);
   expectBad(bad, "out of range");
+}
+
+// --- The skeleton rig ---------------------------------------------------------------
+
+// The rig the database carries posed its meshes: skinning a subject's rest mesh with its
+// true node positions gives every pose's mesh (float storage aside); with the nodes the
+// model regresses from the rest mesh, a held-out subject's poses within a few mm.
+TEST(RigTest, SkinningTheRestMeshReproducesTheDatabasePoses) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  ASSERT_TRUE(w.model.hasRig());
+  const SkeletonRig& rig = w.model.rig();
+  EXPECT_EQ(rig.bone_count, static_cast<int>(w.db.header.bone_names.size()));
+  EXPECT_EQ(rig.vertexCount(), w.model.vertexCount());
+  EXPECT_EQ(w.model.keypointNames(), cocoKeypointNames()) << "the nodes are not marker names";
+  ASSERT_EQ(w.db.header.pose_names[0], "rest");
+  const int j = kHeldOut;
+  const Vertices& rest = w.db.meshes[j][0];
+  const int N = static_cast<int>(rig.nodes.size());
+  Vertices true_nodes(N, 3), regressed;
+  for (int n = 0; n < N; ++n)
+    true_nodes.row(n) = w.db.keypoints[j][0].row(17 + n);  // the builder's order
+  w.model.rigNodeRest(rest, regressed);
+  ASSERT_EQ(regressed.rows(), N);
+  double node_mm = 0;
+  for (int n = 0; n < N; ++n) node_mm += 1000 * (regressed.row(n) - true_nodes.row(n)).norm() / N;
+  std::printf("  rig nodes regressed from the held-out rest mesh: %.2f mm mean\n", node_mm);
+  EXPECT_LT(node_mm, 3.0);  // 1.7 measured
+  std::vector<Eigen::Isometry3d> transforms;
+  Vertices posed;
+  double exact_max_mm = 0, regressed_mean_mm = 0;
+  for (int p = 1; p < kPoses; ++p) {
+    const RigPose pose{w.db.poses[j][p], Eigen::Vector3d::Zero()};
+    rigTransforms(rig, true_nodes, pose, transforms);
+    skinVertices(rig, rest, transforms, posed);
+    exact_max_mm =
+        std::max(exact_max_mm, 1000 * (posed - w.db.meshes[j][p]).rowwise().norm().maxCoeff());
+    rigTransforms(rig, regressed, pose, transforms);
+    skinVertices(rig, rest, transforms, posed);
+    regressed_mean_mm += meanErrorMm(posed, w.db.meshes[j][p]) / (kPoses - 1);
+  }
+  std::printf("  skinned poses: %.4f mm max with the true nodes, %.2f mm mean regressed\n",
+              exact_max_mm, regressed_mean_mm);
+  EXPECT_LT(exact_max_mm, 0.05);
+  EXPECT_LT(regressed_mean_mm, 6.0);  // 4.3 measured
+  // The root offset moves everything; sizes are checked.
+  RigPose moved{w.db.poses[j][3], Eigen::Vector3d(0.5, 0, -1)};
+  Vertices shifted;
+  rigTransforms(rig, true_nodes, moved, transforms);
+  skinVertices(rig, rest, transforms, shifted);
+  EXPECT_LT((shifted.rowwise() - Eigen::RowVector3d(0.5, 0, -1) - w.db.meshes[j][3])
+                .rowwise()
+                .norm()
+                .maxCoeff(),
+            1e-4);
+  EXPECT_ERROR_HAS(rigTransforms(rig, true_nodes.topRows(3), moved, transforms),
+                   "3 node positions");
+  EXPECT_ERROR_HAS(skinVertices(rig, rest.topRows(5), transforms, posed), "5 vertices");
+  EXPECT_ERROR_HAS(w.model.rigNodeRest(rest.topRows(5), regressed), "5 vertices");
+}
+
+TEST(RigTest, TheModelFileKeepsTheRig) {
+  EMBODY_REQUIRE_MAKEHUMAN();
+  const World& w = world();
+  const fs::path dir = testing::scratchDir();
+  const fs::path file = dir / "rig.embodymd";
+  w.model.save(file);
+  const BilinearModel loaded = BilinearModel::load(file);
+  ASSERT_TRUE(loaded.hasRig());
+  EXPECT_EQ(loaded.rig().skin_weight, w.model.rig().skin_weight);
+  EXPECT_EQ(loaded.rig().skin_node, w.model.rig().skin_node);
+  ASSERT_EQ(loaded.rig().nodes.size(), w.model.rig().nodes.size());
+  for (size_t n = 0; n < loaded.rig().nodes.size(); ++n) {
+    EXPECT_EQ(loaded.rig().nodes[n].name, w.model.rig().nodes[n].name);
+    EXPECT_EQ(loaded.rig().nodes[n].parent, w.model.rig().nodes[n].parent);
+    EXPECT_EQ(loaded.rig().nodes[n].bone, w.model.rig().nodes[n].bone);
+  }
+  Vertices a, b;
+  w.model.rigNodeRest(w.db.meshes[kHeldOut][0], a);
+  loaded.rigNodeRest(w.db.meshes[kHeldOut][0], b);
+  EXPECT_EQ(a, b) << "the node regressor is kept exactly";
+  // A model trained on a database without a rig has none, and says so.
+  Database plain = w.db;
+  plain.header.rig = {};
+  BilinearOptions small;
+  small.parts = 4;
+  small.components_per_part = 4;
+  const BilinearModel without = BilinearModel::learn(plain, small, {0, 1});
+  EXPECT_FALSE(without.hasRig());
+  EXPECT_ERROR_HAS(without.rigNodeRest(w.db.meshes[0][0], a), "no rig");
+  // A file whose rig is broken is refused naming the file.
+  ModelBytes bad = ModelBytes::parse(fileBytes(file));
+  EXPECT_EQ(bad.version, kModelVersion);
+  bad.header["rig"]["node_weights"].erase(0);
+  std::ofstream(dir / "bad_rig.embodymd", std::ios::binary) << bad.bytes();
+  expectLoadError(dir / "bad_rig.embodymd", "node_weights");
 }
 
 // --- PCA ----------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 // The database format (model/database.h) without MakeHuman: a tiny synthetic database
 // (a tetrahedron, 2 subjects x 2 poses, one pair missing) written and read back in
-// version 2 with keypoints, a version 1 file written byte by byte from the format's
-// description, and the errors of bad keypoint headers and sizes.
+// version 3 with keypoints and a rig, a version 1 file written byte by byte from the
+// format's description, and the errors of bad keypoint and rig headers and sizes.
 #include "model/database.h"
 
 #include <gtest/gtest.h>
@@ -71,10 +71,23 @@ fs::path writeBytes(const fs::path& file, const std::string& bytes) {
   return file;
 }
 
-TEST(DatabaseFormat, Version2RoundTripsKeypoints) {
+// Two nodes (root, arm) skinning the tetrahedron; their positions are keypoints.
+DatabaseHeader riggedHeader() {
+  DatabaseHeader h = tinyHeader();
+  h.keypoint_names = {nodeKeypointName("hips"), nodeKeypointName("arm")};
+  h.rig.nodes = {{"hips", -1, 0}, {"arm", 0, 1}};
+  h.rig.bone_count = 2;
+  h.rig.skin_offset = {0, 1, 2, 4, 5};
+  h.rig.skin_node = {0, 0, 0, 1, 1};
+  h.rig.skin_weight = {1, 1, 0.25f, 0.75f, 1};
+  return h;
+}
+
+TEST(DatabaseFormat, Version3RoundTripsKeypointsAndTheRig) {
   const fs::path file = writeTiny(testing::scratchDir() / "tiny.embodydb", tinyHeader());
   const Database db = readDatabase(file);
-  EXPECT_EQ(db.header.version, 2u);
+  EXPECT_EQ(db.header.version, 3u);
+  EXPECT_TRUE(db.header.rig.empty());
   EXPECT_EQ(db.header.keypoint_names, tinyHeader().keypoint_names);
   ASSERT_TRUE(db.hasKeypoints());
   const int pairs[2][2] = {{0, 1}, {-1, 2}};
@@ -96,9 +109,22 @@ TEST(DatabaseFormat, Version2RoundTripsKeypoints) {
   std::memcpy(&header_bytes, bytes.data() + 12, 4);
   const json j = json::parse(bytes.substr(16, header_bytes));
   EXPECT_EQ(j.at("keypoint_names"), json({"nose", "left_knee"}));
+  EXPECT_TRUE(j.at("rig").is_null());
+
+  DatabaseHeader rigged = riggedHeader();
+  const Database with_rig = readDatabase(writeTiny(testing::scratchDir() / "rig.embodydb", rigged));
+  const SkeletonRig& rig = with_rig.header.rig;
+  ASSERT_EQ(rig.nodes.size(), 2u);
+  EXPECT_EQ(rig.nodes[1].name, "arm");
+  EXPECT_EQ(rig.nodes[1].parent, 0);
+  EXPECT_EQ(rig.nodes[1].bone, 1);
+  EXPECT_EQ(rig.bone_count, 2);
+  EXPECT_EQ(rig.skin_offset, rigged.rig.skin_offset);
+  EXPECT_EQ(rig.skin_node, rigged.rig.skin_node);
+  EXPECT_EQ(rig.skin_weight, rigged.rig.skin_weight);
 }
 
-TEST(DatabaseFormat, NoKeypointsIsVersion2WithAnEmptyList) {
+TEST(DatabaseFormat, NoKeypointsIsAnEmptyList) {
   DatabaseHeader h = tinyHeader();
   h.keypoint_names.clear();
   const Database db = readDatabase(writeTiny(testing::scratchDir() / "none.embodydb", h));
@@ -156,10 +182,10 @@ TEST(DatabaseFormat, Version1StillReads) {
   EXPECT_EQ(db.meshes[1][1], tinyMesh(2));
   EXPECT_EQ(db.keypoints[1][1].rows(), 0);
   EXPECT_EQ(readDatabaseHeader(file).full_vertex, std::vector<int>({10, 11, 12, 13}));
-  // The same bytes with version 3 are refused with the versions this build reads.
-  bytes[8] = 3;
-  EXPECT_ERROR_HAS(readDatabase(writeBytes(testing::scratchDir() / "v3.embodydb", bytes)),
-                   "versions 1 to 2");
+  // The same bytes with version 4 are refused with the versions this build reads.
+  bytes[8] = 4;
+  EXPECT_ERROR_HAS(readDatabase(writeBytes(testing::scratchDir() / "v4.embodydb", bytes)),
+                   "versions 1 to 3");
 }
 
 // Replaces the JSON header of a database file (the rest unchanged).
@@ -226,6 +252,29 @@ TEST(DatabaseFormat, BadKeypointsAndSizesAreClearErrors) {
   EXPECT_ERROR_HAS(writer.append(tinyMesh(0), tinyPose(0), Vertices::Zero(3, 3)),
                    "3 keypoints, the header names 2");
   EXPECT_ERROR_HAS(writer.append(tinyMesh(0), tinyPose(0)), "0 keypoints, the header names 2");
+}
+
+TEST(DatabaseFormat, ABadRigIsRefusedNamingTheFileAndWhat) {
+  const fs::path dir = testing::scratchDir();
+  DatabaseHeader h = riggedHeader();
+  h.rig.skin_weight[2] = 0.5f;  // vertex 2's weights sum to 1.25
+  EXPECT_ERROR_HAS(DatabaseWriter(dir / "w.embodydb", h), "vertex 2");
+  h = riggedHeader();
+  h.keypoint_names = {nodeKeypointName("hips"), "left_knee"};
+  EXPECT_ERROR_HAS(DatabaseWriter(dir / "w.embodydb", h), "node 'arm' has no keypoint 'node:arm'");
+  const std::string good = bytesOf(writeTiny(dir / "rig_good.embodydb", riggedHeader()));
+  const auto expectError = [&](const std::function<void(json&)>& edit, const std::string& needle) {
+    const fs::path file = writeBytes(dir / "bad_rig.embodydb", withHeader(good, edit));
+    const std::string message = testing::errorOf([&] { readDatabase(file); });
+    EXPECT_NE(message.find(needle), std::string::npos) << needle << ": " << message;
+    EXPECT_NE(message.find("bad_rig.embodydb"), std::string::npos) << message;
+  };
+  expectError([](json& j) { j["rig"]["nodes"][1]["parent"] = 1; }, "parents come before");
+  expectError([](json& j) { j["rig"]["nodes"][0]["bone"] = 5; }, "has bone 5 of 2");
+  expectError([](json& j) { j["rig"]["skin"]["node"][0] = 7; }, "vertex 0");
+  expectError([](json& j) { j["rig"]["skin"]["offset"] = {0, 1}; }, "rows for 4 vertices");
+  expectError([](json& j) { j["rig"]["bone_count"] = 3; }, "3 bones, bone_names 2");
+  expectError([](json& j) { j["rig"].erase("skin"); }, "field 'rig' is malformed");
 }
 
 }  // namespace

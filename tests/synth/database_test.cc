@@ -58,10 +58,23 @@ TEST(Database, RoundTripsAndIsDeterministic) {
   }
   // COCO's keypoints of every pair (body/keypoints.h; the model's tests check what they
   // are), in the rest pose within the body's bounding box.
-  ASSERT_EQ(db.header.keypoint_names, cocoKeypointNames());
+  // Then the rig's nodes (model/skeleton_rig.h): MakeHuman's skeleton and skin.
+  ASSERT_FALSE(db.header.rig.empty());
+  const size_t K = 17 + db.header.rig.nodes.size();
+  ASSERT_EQ(db.header.keypoint_names.size(), K);
+  EXPECT_EQ(std::vector<std::string>(db.header.keypoint_names.begin(),
+                                     db.header.keypoint_names.begin() + 17),
+            cocoKeypointNames());
+  EXPECT_EQ(db.header.keypoint_names[17], nodeKeypointName(db.header.rig.nodes[0].name));
+  EXPECT_EQ(db.header.rig.nodes.size(), data().skeleton.nodes.size());
+  EXPECT_EQ(db.header.rig.vertexCount(), n);
   for (size_t s = 0; s < db.keypoints.size(); ++s) {
-    for (size_t p = 0; p < db.keypoints[s].size(); ++p) EXPECT_EQ(db.keypoints[s][p].rows(), 17);
+    for (size_t p = 0; p < db.keypoints[s].size(); ++p)
+      EXPECT_EQ(db.keypoints[s][p].rows(), static_cast<Eigen::Index>(K));
   }
+  // A node's rest keypoint is the fitted skeleton's node.
+  for (size_t i = 0; i < db.header.rig.nodes.size(); i += 17)
+    EXPECT_LT((db.keypoints[0][0].row(17 + i) - body.joint_rest.row(i)).norm(), 1e-6) << i;
   const Vertices& mesh = db.meshes[0][0];
   for (int k = 0; k < 17; ++k) {
     for (int c = 0; c < 3; ++c) {
