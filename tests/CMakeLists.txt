@@ -68,6 +68,7 @@ target_compile_definitions(embody_model_evaluation_tests PRIVATE
 # independent rasteriser), and `embody eval fit` on one MakeHuman subject: tracker +
 # synth, skipped without the default model (and MakeHuman, for the evaluation).
 embody_add_test(fit SOURCES fit/image_fit_test.cc fit/fit_evaluation_test.cc fit/model_refinement_test.cc
+  fit/pose_tracking_test.cc
   DEPS embody_tracker embody_synth embody_test_support embody_test_makehuman
        nlohmann_json::nlohmann_json
   LABELS "tracker;slow")
