@@ -39,9 +39,13 @@ struct PoseSolveOptions {
   double marker_sigma_px = 4.0;
   // PoseSolveFrame::floor: the lowest contact_vertices' heights above the floor, each of
   // 1 sd floor_sigma_m. Someone standing or walking always has a foot down, and that
-  // fixes the body's depth, which the outline alone leaves loose.
+  // fixes the body's depth, which the outline alone leaves loose (without it the bundled
+  // walk's body came 0.8 m nearer the camera in 11 frames, filling the clothes). Not
+  // tighter: soles hold the feet 1-2 cm above the floor, and the lowest vertices of a
+  // walker are sometimes the other foot's toes (one update on the walk: 72 mm MPJPE at
+  // 0.01, 59 at 0.02, 62 at 0.05).
   int floor_contact_vertices = 8;
-  double floor_sigma_m = 0.01;
+  double floor_sigma_m = 0.02;
   // Per frame, 1 sd of the change from the prediction: bones turn a few degrees, the root
   // moves centimetres (a walker at 30 fps: about 4 cm).
   double temporal_rotation_sd_rad = 0.15;
