@@ -42,7 +42,19 @@ void PoseSolveOptions::Check() const {
   correspondence.Check();
 }
 
-PoseSolver::PoseSolver(const BilinearModel& model) : model_(model) {}
+// Buffers of the residuals' evaluation: the weighted Jacobian rows and residuals,
+// gathered so that the normal equations are one symmetric rank-k update (a blocked
+// product) instead of one rank-1 update per row.
+struct PoseSolverWorkspace {
+  Eigen::Matrix<double, 3, Eigen::Dynamic> vertex_jacobian, keypoint_jacobian;
+  Eigen::Matrix<double, 1, Eigen::Dynamic> row;
+  Eigen::MatrixXd rows;
+  Eigen::VectorXd values;
+};
+
+PoseSolver::PoseSolver(const BilinearModel& model)
+    : model_(model), workspace_(std::make_unique<PoseSolverWorkspace>()) {}
+PoseSolver::~PoseSolver() = default;
 
 namespace {
 
@@ -57,15 +69,23 @@ struct Residuals {
   const BilinearModel& model;
   const std::vector<int>& contacts;  // floor contact vertices (with frame.floor)
 
-  // Sum of squared weighted residuals; accumulates J^T J and J^T r when `normal` is set.
+  // Sum of squared weighted residuals; J^T J (lower triangle) and J^T r when `normal` is
+  // set.
   double evaluate(const SkinnedBody& body, Eigen::MatrixXd* normal, Eigen::VectorXd* gradient,
-                  Eigen::Matrix<double, 3, Eigen::Dynamic>& vertex_jacobian,
-                  Eigen::Matrix<double, 3, Eigen::Dynamic>& keypoint_jacobian,
-                  Eigen::Matrix<double, 1, Eigen::Dynamic>& row) const {
+                  PoseSolverWorkspace& ws) const {
     const int P = body.parameterCount();
+    auto& vertex_jacobian = ws.vertex_jacobian;
+    auto& keypoint_jacobian = ws.keypoint_jacobian;
+    auto& row = ws.row;
+    Eigen::Index filled = 0;
     if (normal) {
-      normal->setZero(P, P);
-      gradient->setZero(P);
+      const Eigen::Index count = static_cast<Eigen::Index>(pairs.size() + 2 * frame.markers.size() +
+                                                           (frame.floor ? contacts.size() : 0));
+      // Grown, never shrunk: the rows in use are the top `filled`.
+      if (ws.rows.rows() < count || ws.rows.cols() != P) {
+        ws.rows.resize(count + count / 4 + 16, P);
+        ws.values.resize(ws.rows.rows());
+      }
     }
     double cost = 0;
     const ImageCamera& camera = *frame.camera;
@@ -74,8 +94,10 @@ struct Residuals {
       // row holds d r / d params (unweighted); weight multiplies the squared residual.
       cost += weight * r * r;
       if (!normal) return;
-      normal->selfadjointView<Eigen::Lower>().rankUpdate(row.transpose(), weight);
-      *gradient += weight * r * row.transpose();
+      const double s = std::sqrt(weight);
+      ws.rows.row(filled) = s * row;
+      ws.values[filled] = s * r;
+      ++filled;
     };
     // Silhouette pairs: the vertex's projection along the image normal.
     for (const SilhouetteCorrespondence& c : pairs) {
@@ -124,6 +146,11 @@ struct Residuals {
         }
         addRow(r, weight);
       }
+    }
+    if (normal) {
+      normal->setZero(P, P);
+      normal->selfadjointView<Eigen::Lower>().rankUpdate(ws.rows.topRows(filled).transpose());
+      gradient->noalias() = ws.rows.topRows(filled).transpose() * ws.values.head(filled);
     }
     // Priors, in the tangent space of each tracked bone (exact to first order).
     const RigPose& pose = body.pose();
@@ -193,8 +220,7 @@ PoseSolveReport PoseSolver::solve(const PoseSolveFrame& frame, SkinnedBody& body
     }
     const Residuals residuals{options, frame, pairs_, pair_scale, prediction_, model_, contacts_};
     for (int s = 0; s < options.steps_per_round; ++s) {
-      const double cost = residuals.evaluate(body, &normal_, &gradient_, vertex_jacobian_,
-                                             keypoint_jacobian_, row_);
+      const double cost = residuals.evaluate(body, &normal_, &gradient_, *workspace_);
       if (round == options.rounds - 1 && s == 0) report.cost_before = cost;
       report.cost_after = cost;
       bool accepted = false;
@@ -209,8 +235,7 @@ PoseSolveReport PoseSolver::solve(const PoseSolveFrame& frame, SkinnedBody& body
         trial_.root_offset_m = pose.root_offset_m;
         body.applyStep(step_, trial_);
         body.setPose(trial_);
-        const double trial_cost =
-            residuals.evaluate(body, nullptr, nullptr, vertex_jacobian_, keypoint_jacobian_, row_);
+        const double trial_cost = residuals.evaluate(body, nullptr, nullptr, *workspace_);
         if (trial_cost < cost) {
           std::copy(trial_.bone_rotations.begin(), trial_.bone_rotations.end(),
                     pose.bone_rotations.begin());

@@ -12,6 +12,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <vector>
@@ -82,10 +83,13 @@ struct PoseSolveReport {
   double cost_before = 0, cost_after = 0;  // of the last round's pairs, squared sigmas
 };
 
+struct PoseSolverWorkspace;
+
 class PoseSolver {
  public:
   // `model` (its triangles and keypoint regressor) is borrowed and must outlive this.
   explicit PoseSolver(const BilinearModel& model);
+  ~PoseSolver();
 
   // Moves `pose` (in: the prediction; out: the estimate) to fit `frame`, posing `body`
   // (whose rest shape is set) at every step. Allocates nothing per frame once the sizes
@@ -101,14 +105,12 @@ class PoseSolver {
   std::vector<SilhouetteCorrespondence> pairs_;
   Eigen::MatrixXd normal_;
   Eigen::VectorXd gradient_, step_;
-  Eigen::Matrix<double, 3, Eigen::Dynamic> vertex_jacobian_;
-  Eigen::Matrix<double, 1, Eigen::Dynamic> row_;
   RigPose prediction_, trial_;
   std::vector<int> contacts_;  // the round's lowest vertices (the floor term)
   std::vector<std::pair<double, int>> heights_;
   Eigen::MatrixXd damped_;
   Eigen::LDLT<Eigen::MatrixXd> ldlt_;
-  Eigen::Matrix<double, 3, Eigen::Dynamic> keypoint_jacobian_;
+  std::unique_ptr<PoseSolverWorkspace> workspace_;  // the residuals' buffers
 };
 
 }  // namespace embody
