@@ -8,9 +8,9 @@
 #include <filesystem>
 
 #include "capture/frame_source.h"
-#include "capture/ply.h"
 #include "capture/recording.h"
 #include "synth/default_models.h"
+#include "synth/recording_truth.h"
 #include "tracker/pose_solver.h"
 
 namespace {
@@ -28,18 +28,6 @@ struct WalkFrame {
   RigPose pose, previous_pose;
 };
 
-RigPose truthPose(const BilinearModel& model, const FrameTruth& truth, const Vertices& node_rest) {
-  RigPose pose;
-  pose.bone_rotations.assign(model.rig().bone_count, Eigen::Quaterniond::Identity());
-  const auto& names = model.boneNames();
-  for (const auto& [bone, q] : truth.pose) {
-    const auto it = std::find(names.begin(), names.end(), bone);
-    if (it != names.end()) pose.bone_rotations[it - names.begin()] = q;
-  }
-  pose.root_offset_m = *truth.root_position_m - node_rest.row(0).transpose();
-  return pose;
-}
-
 const WalkFrame& walkFrame() {
   static const WalkFrame frame = [] {
     WalkFrame w;
@@ -49,15 +37,12 @@ const WalkFrame& walkFrame() {
     const auto sidecar = std::filesystem::path(EMBODY_SOURCE_DIR) / "recordings/walk_side.json";
     if (!openRecording(sidecar, source).ok()) return w;
     const Recording& recording = *recordingOf(*source);
-    const Mesh full = readPly(recording.resolve(recording.subject->rest_mesh));
-    w.rest.resize(model->vertexCount(), 3);
-    for (int v = 0; v < model->vertexCount(); ++v)
-      w.rest.row(v) = full.vertices.row(model->fullVertex()[v]);
+    w.rest = recordedRestMesh(*model, recording);
     model->rigNodeRest(w.rest, w.node_rest);
     Frame f;
     while (source->read(f).ok() && f.index < 30)
-      w.previous_pose = truthPose(*model, *frameTruthOf(*source), w.node_rest);
-    w.pose = truthPose(*model, *frameTruthOf(*source), w.node_rest);
+      w.previous_pose = recordedRigPose(*model, *frameTruthOf(*source), w.node_rest);
+    w.pose = recordedRigPose(*model, *frameTruthOf(*source), w.node_rest);
     w.mask = maskOf(*source)->clone();
     w.camera = ImageCamera::perspective(cameraAt(recording, f.index));
     w.ok = extractSilhouette(w.mask, {}, w.silhouette) == SilhouetteStatus::kOk;

@@ -10,10 +10,11 @@
 #include <random>
 
 #include "capture/frame_source.h"
-#include "capture/ply.h"
 #include "capture/recording.h"
+#include "synth/recording_truth.h"
 #include "synth/sequence.h"
 #include "tests/support/default_model.h"
+#include "tests/support/errors.h"
 #include "tracker/pose_solver.h"
 
 namespace embody {
@@ -25,34 +26,15 @@ struct Walk {
   Vertices rest, node_rest;
 };
 
-// The recording's rest mesh at the model's vertices.
 bool openWalk(const BilinearModel& model, Walk& walk) {
   const auto sidecar = std::filesystem::path(EMBODY_SOURCE_DIR) / "recordings" / "walk_side.json";
   const CaptureStatus status = openRecording(sidecar, walk.source);
   EXPECT_TRUE(status.ok()) << status.toString();
   if (!status.ok()) return false;
   walk.recording = recordingOf(*walk.source);
-  const Mesh full = readPly(walk.recording->resolve(walk.recording->subject->rest_mesh));
-  const std::vector<int>& full_vertex = model.fullVertex();
-  walk.rest.resize(model.vertexCount(), 3);
-  for (int v = 0; v < model.vertexCount(); ++v)
-    walk.rest.row(v) = full.vertices.row(full_vertex[v]);
+  walk.rest = recordedRestMesh(model, *walk.recording);
   model.rigNodeRest(walk.rest, walk.node_rest);
   return true;
-}
-
-// The truth's pose in rig terms: its bone rotations, and the root offset that puts the
-// root node where the truth has it.
-RigPose truthPose(const BilinearModel& model, const FrameTruth& truth, const Vertices& node_rest) {
-  RigPose pose, prev_truth, prev_est;
-  pose.bone_rotations.assign(model.rig().bone_count, Eigen::Quaterniond::Identity());
-  const auto& names = model.boneNames();
-  for (const auto& [bone, q] : truth.pose) {
-    const auto it = std::find(names.begin(), names.end(), bone);
-    if (it != names.end()) pose.bone_rotations[it - names.begin()] = q;
-  }
-  pose.root_offset_m = *truth.root_position_m - node_rest.row(0).transpose();
-  return pose;
 }
 
 // The recorded joints as rig nodes.
@@ -111,7 +93,7 @@ WalkRun trackWalk(const BilinearModel& model, Start start) {
     const cv::Mat& mask = *maskOf(*walk.source);
     const ImageCamera camera = ImageCamera::perspective(cameraAt(*walk.recording, frame.index));
     EXPECT_EQ(extractSilhouette(mask, {}, silhouette), SilhouetteStatus::kOk);
-    const RigPose true_pose = truthPose(model, truth, walk.node_rest);
+    const RigPose true_pose = recordedRigPose(model, truth, walk.node_rest);
     if (frame.index == 0) pose = true_pose;
     if (start == Start::kPreviousTruth && frame.index > 0) pose = previous_truth;
     previous_truth = true_pose;
@@ -157,6 +139,26 @@ TEST(PoseTracking, OneUpdateFollowsTheWalkFromThePreviousPose) {
               mean(free.mpjpe_mm));
 }
 
+TEST(PoseTracking, RecordedTruthOnTheRigRefusesWhatItCannotPlace) {
+  EMBODY_REQUIRE_DEFAULT_MODEL();
+  const BilinearModel& model = *loadedDefaultModel();
+  ASSERT_TRUE(model.hasRig());
+  Walk walk;
+  if (!openWalk(model, walk)) return;
+  FrameTruth truth;
+  truth.index = 4;
+  EXPECT_ERROR_HAS(recordedRigPose(model, truth, walk.node_rest), "frame 4 has no root position");
+  truth.root_position_m = Eigen::Vector3d(0, 1, 0);
+  EXPECT_ERROR_HAS(recordedRigPose(model, truth, walk.node_rest.topRows(2)), "2 rest nodes");
+  truth.pose["no-such-bone"] = Eigen::Quaterniond(0, 1, 0, 0);
+  const RigPose pose = recordedRigPose(model, truth, walk.node_rest);
+  for (const Eigen::Quaterniond& q : pose.bone_rotations)
+    EXPECT_TRUE(q.isApprox(Eigen::Quaterniond::Identity()));
+  Recording bare = *walk.recording;
+  bare.subject->rest_mesh.clear();
+  EXPECT_ERROR_HAS(recordedRestMesh(model, bare), "no rest mesh");
+}
+
 // From a true pose disturbed (the body 6 cm off, every tracked bone turned 0.15 rad), the
 // solve moves the joints back towards the truth and the outline onto the silhouette.
 TEST(PoseTracking, RecoversFromADisturbedPose) {
@@ -182,7 +184,7 @@ TEST(PoseTracking, RecoversFromADisturbedPose) {
     const cv::Mat& mask = *maskOf(*walk.source);
     const ImageCamera camera = ImageCamera::perspective(cameraAt(*walk.recording, frame.index));
     ASSERT_EQ(extractSilhouette(mask, {}, silhouette), SilhouetteStatus::kOk);
-    RigPose pose = truthPose(model, truth, walk.node_rest);
+    RigPose pose = recordedRigPose(model, truth, walk.node_rest);
     pose.root_offset_m += Eigen::Vector3d(0.06, 0, 0.03);
     for (int b : body.trackedBoneIndices()) {
       const Eigen::Vector3d axis = Eigen::Vector3d(normal(random), normal(random), normal(random));
