@@ -38,6 +38,8 @@ void PoseSolveOptions::Check() const {
   positive(temporal_offset_sd_m, "temporal_offset_sd_m");
   positive(rest_rotation_sd_rad, "rest_rotation_sd_rad");
   if (!(damping >= 0)) throw Error("PoseSolveOptions: damping must be >= 0");
+  positive(max_step_rad, "max_step_rad");
+  positive(max_step_m, "max_step_m");
   silhouette.Check();
   correspondence.Check();
 }
@@ -230,6 +232,13 @@ PoseSolveReport PoseSolver::solve(const PoseSolveFrame& frame, SkinnedBody& body
         damped_.diagonal().array() += 1e-9;
         ldlt_.compute(damped_);
         step_ = ldlt_.solve(-gradient_);
+        // A trust region: the linearisation holds for small turns only, and a long step
+        // that happens to lower the cost (a limb swung onto another part of the outline)
+        // is how a track is lost.
+        double longest = step_.head<3>().norm() / options.max_step_m;
+        for (Eigen::Index i = 3; i + 2 < step_.size(); i += 3)
+          longest = std::max(longest, step_.segment<3>(i).norm() / options.max_step_rad);
+        if (longest > 1) step_ /= longest;
         std::copy(pose.bone_rotations.begin(), pose.bone_rotations.end(),
                   trial_.bone_rotations.begin());
         trial_.root_offset_m = pose.root_offset_m;

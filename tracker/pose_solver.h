@@ -53,6 +53,10 @@ struct PoseSolveOptions {
   double temporal_offset_sd_m = 0.08;
   double rest_rotation_sd_rad = 1.2;  // the weak pull of each bone towards its rest
   double damping = 1e-3;              // Levenberg-Marquardt, relative to the diagonal
+  // A step is shortened until no bone turns more than max_step_rad and the root moves
+  // no more than max_step_m.
+  double max_step_rad = 0.1;
+  double max_step_m = 0.03;
   ModelSilhouetteOptions silhouette{2, 1.5, 1e-3, true};
   CorrespondenceOptions correspondence;
   void Check() const;  // throws embody::Error naming the first bad field

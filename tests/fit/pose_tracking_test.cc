@@ -64,9 +64,11 @@ double mean(const std::vector<double>& v, size_t from = 0) {
   return v.size() > from ? s / (v.size() - from) : 0.0;
 }
 
+constexpr int kFirstFrame = 1;  // the first frame tracked
+
 enum class Start {
   kPreviousTruth,  // each frame from the previous frame's true pose: one update's reach
-  kFreeRunning,    // the first frame's true pose, then the previous estimate
+  kFreeRunning,    // the first frame's true pose, then the previous estimate alone
 };
 
 struct WalkRun {
@@ -94,8 +96,15 @@ WalkRun trackWalk(const BilinearModel& model, Start start) {
     const ImageCamera camera = ImageCamera::perspective(cameraAt(*walk.recording, frame.index));
     EXPECT_EQ(extractSilhouette(mask, {}, silhouette), SilhouetteStatus::kOk);
     const RigPose true_pose = recordedRigPose(model, truth, walk.node_rest);
-    if (frame.index == 0) pose = true_pose;
-    if (start == Start::kPreviousTruth && frame.index > 0) pose = previous_truth;
+    // The clip's first frame is CMU's calibration T-pose; the walk starts on the next.
+    if (frame.index < kFirstFrame) {
+      previous_truth = true_pose;
+      continue;
+    }
+    if (frame.index == kFirstFrame)
+      pose = true_pose;
+    else if (start == Start::kPreviousTruth)
+      pose = previous_truth;
     previous_truth = true_pose;
     PoseSolveFrame input;
     input.camera = &camera;
@@ -117,21 +126,22 @@ WalkRun trackWalk(const BilinearModel& model, Start start) {
 }
 
 // One update reaches the frame from the previous frame's pose: a walker's limbs move a
-// few centimetres a frame. The body fits the dressed silhouette a little better than the
-// true body does (clothes), and its joints stay within a few centimetres of the truth.
+// few centimetres a frame (frames 1-74; frame 0 is the clip's calibration T-pose). The body fits
+// the dressed silhouette a little better than the true body does (clothes), and its joints stay
+// within a few centimetres of the truth.
 TEST(PoseTracking, OneUpdateFollowsTheWalkFromThePreviousPose) {
   EMBODY_REQUIRE_DEFAULT_MODEL();
   const BilinearModel& model = *loadedDefaultModel();
   ASSERT_TRUE(model.hasRig()) << "the default model predates the rig: rerun scripts/setup.sh";
   const WalkRun run = trackWalk(model, Start::kPreviousTruth);
-  ASSERT_EQ(run.iou.size(), 75u);
+  ASSERT_EQ(run.iou.size(), 75u - kFirstFrame);
   std::printf(
       "  from the previous true pose: IoU %.3f (the true pose %.3f), MPJPE %.1f mm, "
       "%.2f ms a frame\n",
       mean(run.iou), mean(run.truth_iou), mean(run.mpjpe_mm), run.solve_ms);
   EXPECT_GT(mean(run.truth_iou), 0.8) << "the rig and the rest mesh are the recording's";
   EXPECT_GT(mean(run.iou), mean(run.truth_iou) - 0.03);
-  EXPECT_LT(mean(run.mpjpe_mm), 100.0);  // 72 measured
+  EXPECT_LT(mean(run.mpjpe_mm), 70.0);  // 51 measured
   // Left to itself from the first frame the track drifts (silhouettes alone, a side view,
   // no motion prior yet): measured, not yet bounded. docs/tracking.md.
   const WalkRun free = trackWalk(model, Start::kFreeRunning);
@@ -212,10 +222,10 @@ TEST(PoseTracking, RecoversFromADisturbedPose) {
   ASSERT_EQ(tried, 5);
   std::printf("  disturbed: MPJPE %.1f -> %.1f mm, IoU %.3f -> %.3f\n", before_mm / tried,
               after_mm / tried, before_iou / tried, after_iou / tried);
-  // 109 -> 95 mm measured: the dressed outline biases the joints, and the loose floor
+  // 109 -> 83 mm measured: the dressed outline biases the joints, and the loose floor
   // (PoseSolveOptions::floor_sigma_m) brings the depth back slowly.
-  EXPECT_LT(after_mm, 0.95 * before_mm);
-  EXPECT_GT(after_iou, before_iou + 0.2);  // 0.57 -> 0.86
+  EXPECT_LT(after_mm, 0.85 * before_mm);
+  EXPECT_GT(after_iou, before_iou + 0.2);  // 0.57 -> 0.85
 }
 
 }  // namespace
