@@ -171,7 +171,7 @@ struct Residuals {
       addPrior(column,
                rotationLog(prediction.bone_rotations[b].conjugate() * pose.bone_rotations[b]),
                options.temporal_rotation_sd_rad);
-      if (i > 0)  // the first is the root: its rotation is the body's heading, free
+      if (!body.turnsARoot(b))  // a root bone's rotation is the body's heading: free
         addPrior(column, rotationLog(pose.bone_rotations[b]), options.rest_rotation_sd_rad);
     }
     return cost;
@@ -185,8 +185,6 @@ PoseSolveReport PoseSolver::solve(const PoseSolveFrame& frame, SkinnedBody& body
   options.Check();
   if (frame.camera == nullptr || frame.silhouette == nullptr)
     throw Error("PoseSolver::solve: a frame needs a camera and a silhouette");
-  if (!body.trackedBoneIndices().empty() && body.trackedBoneIndices()[0] < 0)
-    throw Error("PoseSolver::solve: bad tracked bones");
   for (const PoseMarker& m : frame.markers) {
     if (m.keypoint < 0 || m.keypoint >= static_cast<int>(model_.keypointNames().size()))
       throw Error("PoseSolver::solve: marker keypoint " + std::to_string(m.keypoint) +

@@ -43,8 +43,15 @@ SkinnedBody::SkinnedBody(const SkeletonRig& rig, std::vector<int> tracked_bones)
       throw Error("SkinnedBody: bone " + std::to_string(b) + " is tracked twice");
     bone_column[b] = 3 + 3 * static_cast<int>(i);
   }
-  for (const SkeletonRig::Node& node : rig_.nodes)
+  root_bone_.assign(rig_.bone_count, false);
+  for (const SkeletonRig::Node& node : rig_.nodes) {
     node_column_.push_back(node.bone >= 0 ? bone_column[node.bone] : -1);
+    if (node.bone >= 0 && node.parent < 0) root_bone_[node.bone] = true;
+  }
+}
+
+bool SkinnedBody::turnsARoot(int bone) const {
+  return bone >= 0 && bone < rig_.bone_count && root_bone_[bone];
 }
 
 void SkinnedBody::setRest(const Vertices& rest_mesh, const Vertices& node_rest) {

@@ -43,6 +43,8 @@ class SkinnedBody {
   const Vertices& vertices() const { return posed_; }    // #V x 3, after setPose
   const Vertices& nodes() const { return node_posed_; }  // #nodes x 3, after setPose
   const std::vector<int>& trackedBoneIndices() const { return tracked_; }
+  // True when `bone` turns a root node (the body's heading, which no prior holds).
+  bool turnsARoot(int bone) const;
   // 3 (the root offset) + 3 per tracked bone.
   int parameterCount() const { return 3 + 3 * static_cast<int>(tracked_.size()); }
 
@@ -65,6 +67,7 @@ class SkinnedBody {
   const SkeletonRig& rig_;
   std::vector<int> tracked_;
   std::vector<int> node_column_;  // per node: its bone's first column, or -1 (untracked)
+  std::vector<bool> root_bone_;   // per bone: it turns a root node
   Vertices rest_, node_rest_, posed_, node_posed_;
   std::vector<Eigen::Isometry3d> transforms_;
   RigPose pose_;

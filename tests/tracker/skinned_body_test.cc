@@ -66,6 +66,9 @@ TEST(SkinnedBody, PosesAsTheRigSkins) {
   EXPECT_LT((body.nodes().row(0).transpose() - arm.bent().root_offset_m).norm(), 1e-12);
   EXPECT_NEAR((body.nodes().row(1) - body.nodes().row(0)).norm(), 1.0, 1e-12);
   EXPECT_EQ(body.parameterCount(), 9);
+  EXPECT_TRUE(body.turnsARoot(0));
+  EXPECT_FALSE(body.turnsARoot(1));
+  EXPECT_FALSE(body.turnsARoot(7));
 }
 
 TEST(SkinnedBody, JacobiansMatchFiniteDifferences) {
