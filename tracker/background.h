@@ -17,7 +17,7 @@ struct BackgroundOptions {
   // are dropped (speckle, a door moving; 0 keeps all), and holes inside the kept ones are
   // filled (clothes the colour of the wall behind). Off by default: on the bundled walk
   // they change the learned frames' IoU by 0.0002 (0.8489 -> 0.8491) and cost 4.9 ms a
-  // 640x480 frame on top of the model's 3.4 (bench/background_bench.cc).
+  // 640x480 frame on top of the model's 3.2 (bench/background_bench.cc).
   double min_region_fraction = 0;
   bool fill_holes = false;
   void Check() const;
