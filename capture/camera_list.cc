@@ -2,11 +2,9 @@
 // list gives it. <linux/videodev2.h> stays in this file and in v4l2_source.cc.
 #include <fcntl.h>
 #include <linux/videodev2.h>
-#include <sys/ioctl.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <exception>
@@ -22,32 +20,13 @@ namespace embody {
 namespace {
 
 using Code = CaptureStatus::Code;
+using capture_internal::fourccText;
 using capture_internal::makeStatus;
+using capture_internal::xioctl;
 
 constexpr char kLibcameraPrefix[] = "libcamera:";
 constexpr char kNoCamera[] =
     "no camera found (looked for /dev/video* capture nodes and libcamera cameras)";
-
-int xioctl(int fd, unsigned long request, void* arg) {
-  int r;
-  do {
-    r = ioctl(fd, request, arg);
-  } while (r == -1 && errno == EINTR);
-  return r;
-}
-
-// "YUYV", "MJPG"; trailing blanks dropped ("Y10 " -> "Y10"), and "-BE" for the big-endian
-// flag V4L2 sets in bit 31.
-std::string fourccText(uint32_t f) {
-  std::string text;
-  for (int shift = 0; shift < 32; shift += 8) {
-    const char c = static_cast<char>((f >> shift) & (shift == 24 ? 0x7f : 0xff));
-    text += c;
-  }
-  while (!text.empty() && (text.back() == ' ' || text.back() == '\0')) text.pop_back();
-  if (f & (1u << 31)) text += "-BE";
-  return text;
-}
 
 // The N of "videoN", or -1 for any other name.
 long videoNodeNumber(const std::string& name) {

@@ -142,15 +142,14 @@ class PacedSource : public FrameSource {
   CaptureStatus read(Frame& frame) override {
     CaptureStatus status = source_->read(frame);
     if (!status.ok()) return status;
-    const auto now = std::chrono::steady_clock::now();
-    if (!started_) {
+    // The frame's time on the stream's clock, scaled to the wall's.
+    const auto due = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+        std::chrono::duration<double>(frame.timestamp_s / speed_));
+    if (!started_) {  // the first frame comes at once, whatever its timestamp
       started_ = true;
-      start_ = now - std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                         std::chrono::duration<double>(frame.timestamp_s / speed_));
+      start_ = std::chrono::steady_clock::now() - due;
     }
-    std::this_thread::sleep_until(start_ +
-                                  std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                      std::chrono::duration<double>(frame.timestamp_s / speed_)));
+    std::this_thread::sleep_until(start_ + due);
     return status;
   }
 

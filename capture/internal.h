@@ -75,6 +75,12 @@ class LiveFrameCounter {
   int bad_in_a_row_ = 0;
 };
 
+// V4L2 helpers of v4l2_source.cc and camera_list.cc (defined in the first): ioctl retried
+// on EINTR; a FourCC as text ("YUYV", "MJPG"; trailing blanks dropped, "-BE" for the
+// big-endian flag V4L2 sets in bit 31).
+int xioctl(int fd, unsigned long request, void* arg);
+std::string fourccText(uint32_t fourcc);
+
 // The cameras libcamera sees, for listCameras() (libcamera_source.cc): names
 // "libcamera:<id>", the Viewfinder stream's formats and sizes, no rates. Empty when there
 // is none or when built without libcamera; never throws.

@@ -20,28 +20,17 @@ namespace embody {
 namespace {
 
 using Code = CaptureStatus::Code;
+using capture_internal::fourccText;
 using capture_internal::makeStatus;
+using capture_internal::xioctl;
 
 constexpr int kBufferCount = 4;
 // A camera that sends nothing for this long is treated as gone.
 constexpr int kFrameTimeoutMs = 5000;
 
-int xioctl(int fd, unsigned long request, void* arg) {
-  int r;
-  do {
-    r = ioctl(fd, request, arg);
-  } while (r == -1 && errno == EINTR);
-  return r;
-}
-
 std::string errnoText() { return std::strerror(errno); }
 
 bool isDeviceGone(int error) { return error == ENODEV || error == EIO || error == ENXIO; }
-
-std::string fourccText(uint32_t f) {
-  return {static_cast<char>(f & 0xff), static_cast<char>((f >> 8) & 0xff),
-          static_cast<char>((f >> 16) & 0xff), static_cast<char>((f >> 24) & 0xff)};
-}
 
 struct MappedBuffer {
   void* start = MAP_FAILED;
@@ -284,5 +273,26 @@ CaptureStatus openV4l2(const std::string& device, int width, int height, double 
   out = std::move(source);
   return {};
 }
+
+namespace capture_internal {
+
+int xioctl(int fd, unsigned long request, void* arg) {
+  int r;
+  do {
+    r = ioctl(fd, request, arg);
+  } while (r == -1 && errno == EINTR);
+  return r;
+}
+
+std::string fourccText(uint32_t f) {
+  std::string text;
+  for (int shift = 0; shift < 32; shift += 8)
+    text += static_cast<char>((f >> shift) & (shift == 24 ? 0x7f : 0xff));
+  while (!text.empty() && (text.back() == ' ' || text.back() == '\0')) text.pop_back();
+  if (f & (1u << 31)) text += "-BE";
+  return text;
+}
+
+}  // namespace capture_internal
 
 }  // namespace embody
