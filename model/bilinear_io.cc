@@ -173,10 +173,7 @@ HeaderCounts parseHeader(const json& header, uint32_t version, const std::string
     n.rebuild_weights = header.at("rebuild_weights").get<bool>();
     if (version >= 4 && !header.at("rig").is_null()) {
       const int V = header.at("vertex_count").get<int>();
-      m.rig = rigFromJson(header.at("rig"), V, what);
-      if (m.rig.bone_count != static_cast<int>(m.bone_names.size()))
-        throw Error(what + ": the rig has " + std::to_string(m.rig.bone_count) +
-                    " bones, bone_names " + std::to_string(m.bone_names.size()));
+      m.rig = rigFromJson(header.at("rig"), V, static_cast<int>(m.bone_names.size()), what);
       m.rig_nodes.weights = header.at("rig")
                                 .at("node_weights")
                                 .get<std::vector<std::vector<std::pair<int, double>>>>();

@@ -887,11 +887,8 @@ void BilinearModel::rigNodeRest(const Vertices& rest_mesh, Vertices& node_rest) 
                 " vertices, the model has " + std::to_string(m.template_vertices.rows()));
   const Eigen::Index N = static_cast<Eigen::Index>(m.rig.nodes.size());
   if (node_rest.rows() != N) node_rest.resize(N, 3);
-  for (Eigen::Index n = 0; n < N; ++n) {
-    Eigen::Vector3d p = Eigen::Vector3d::Zero();
-    for (const auto& [v, w] : m.rig_nodes.weights[n]) p += w * rest_mesh.row(v).transpose();
-    node_rest.row(n) = p.transpose();
-  }
+  for (Eigen::Index n = 0; n < N; ++n)
+    node_rest.row(n) = m.rig_nodes.apply(rest_mesh, static_cast<int>(n)).transpose();
 }
 const std::vector<std::string>& BilinearModel::keypointNames() const {
   return impl_->keypoints.names;

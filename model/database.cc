@@ -142,10 +142,8 @@ DatabaseHeader readHeader(std::ifstream& in, const fs::path& file) {
     throw Error(file.string() + ": header has no vertices or triangles");
   }
   if (version >= 3 && j.contains("rig") && !j["rig"].is_null()) {
-    header.rig = rigFromJson(j["rig"], header.vertex_count, file.string());
-    if (header.rig.bone_count != static_cast<int>(header.bone_names.size()))
-      throw Error(file.string() + ": the rig has " + std::to_string(header.rig.bone_count) +
-                  " bones, bone_names " + std::to_string(header.bone_names.size()));
+    header.rig = rigFromJson(j["rig"], header.vertex_count,
+                             static_cast<int>(header.bone_names.size()), file.string());
     checkRigKeypoints(header, file);
   }
   if (header.present.size() != header.subjects.size()) {
@@ -209,11 +207,8 @@ DatabaseWriter::DatabaseWriter(const fs::path& file, const DatabaseHeader& heade
     throw Error("database " + file.string() + ": too many keypoints");
   }
   if (!header.rig.empty()) {
-    header.rig.check(header.vertex_count, "database " + file.string());
-    if (header.rig.bone_count != static_cast<int>(header.bone_names.size()))
-      throw Error("database " + file.string() + ": the rig has " +
-                  std::to_string(header.rig.bone_count) + " bones, bone_names " +
-                  std::to_string(header.bone_names.size()));
+    header.rig.check(header.vertex_count, static_cast<int>(header.bone_names.size()),
+                     "database " + file.string());
     checkRigKeypoints(header, file);
   }
   const std::string text = headerJson(header).dump();

@@ -7,7 +7,10 @@
 
 namespace embody {
 
-void SkeletonRig::check(int vertex_count, const std::string& what) const {
+void SkeletonRig::check(int vertex_count, int bones, const std::string& what) const {
+  if (bone_count != bones)
+    throw Error(what + ": the rig has " + std::to_string(bone_count) + " bones, bone_names " +
+                std::to_string(bones));
   const int N = static_cast<int>(nodes.size());
   for (int n = 0; n < N; ++n) {
     const Node& node = nodes[n];
@@ -101,7 +104,8 @@ nlohmann::json rigToJson(const SkeletonRig& rig) {
            {{"offset", rig.skin_offset}, {"node", rig.skin_node}, {"weight", rig.skin_weight}}}};
 }
 
-SkeletonRig rigFromJson(const nlohmann::json& j, int vertex_count, const std::string& what) {
+SkeletonRig rigFromJson(const nlohmann::json& j, int vertex_count, int bones,
+                        const std::string& what) {
   SkeletonRig rig;
   try {
     for (const nlohmann::json& n : j.at("nodes"))
@@ -116,7 +120,7 @@ SkeletonRig rigFromJson(const nlohmann::json& j, int vertex_count, const std::st
     throw Error(what + ": field 'rig' is malformed: " + e.what());
   }
   if (rig.skin_offset.empty()) throw Error(what + ": field 'rig.skin.offset' is empty");
-  rig.check(vertex_count, what);
+  rig.check(vertex_count, bones, what);
   return rig;
 }
 

@@ -38,10 +38,11 @@ struct SkeletonRig {
 
   bool empty() const { return nodes.empty(); }
   int vertexCount() const { return static_cast<int>(skin_offset.size()) - 1; }
-  // Throws embody::Error starting with `what` unless the nodes are named, their parents
-  // come first, their bones are below bone_count, and the skin
-  // has vertex_count rows of in-range nodes with positive weights summing to 1 (1e-4).
-  void check(int vertex_count, const std::string& what) const;
+  // Throws embody::Error starting with `what` unless bone_count is `bones` (the bone
+  // rotations of the file's poses), the nodes are named, their parents come first, their
+  // bones are below bone_count, and the skin has vertex_count rows of in-range nodes with
+  // positive weights summing to 1 (1e-4).
+  void check(int vertex_count, int bones, const std::string& what) const;
 };
 
 // The keypoint name under which a node's position is stored and regressed: "node:NAME".
@@ -66,8 +67,9 @@ void skinVertices(const SkeletonRig& rig, const Vertices& rest,
                   const std::vector<Eigen::Isometry3d>& transforms, Vertices& posed);
 
 // The rig as JSON (nodes [{name, parent, bone}], bone_count, skin {offset, node, weight})
-// and back; rigFromJson checks it (SkeletonRig::check) against vertex_count.
+// and back; rigFromJson checks it (SkeletonRig::check) against vertex_count and bones.
 nlohmann::json rigToJson(const SkeletonRig& rig);
-SkeletonRig rigFromJson(const nlohmann::json& j, int vertex_count, const std::string& what);
+SkeletonRig rigFromJson(const nlohmann::json& j, int vertex_count, int bones,
+                        const std::string& what);
 
 }  // namespace embody

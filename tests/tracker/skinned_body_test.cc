@@ -39,7 +39,7 @@ struct Arm {
     }
     nodes.resize(3, 3);
     nodes << 0, 0, 0, 1, 0, 0, 2, 0, 0;
-    rig.check(static_cast<int>(rest.rows()), "arm");
+    rig.check(static_cast<int>(rest.rows()), rig.bone_count, "arm");
   }
   RigPose bent() const {
     RigPose pose;
