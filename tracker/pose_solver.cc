@@ -4,18 +4,13 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "model/rotation.h"
 
 namespace embody {
 namespace {
 
-// log(q) as a rotation vector (radians), the shorter way round.
-Eigen::Vector3d rotationLog(const Eigen::Quaterniond& q_in) {
-  Eigen::Quaterniond q = q_in.normalized();
-  if (q.w() < 0) q.coeffs() = -q.coeffs();
-  const double s = q.vec().norm();
-  if (s < 1e-12) return 2 * q.vec();
-  return 2 * std::atan2(s, q.w()) * q.vec() / s;
-}
+// q as a rotation vector (radians): twice its log-quaternion.
+Eigen::Vector3d rotationVector(const Eigen::Quaterniond& q) { return 2 * quaternionLog(q); }
 
 }  // namespace
 
@@ -169,10 +164,10 @@ struct Residuals {
     for (size_t i = 0; i < tracked.size(); ++i) {
       const int b = tracked[i], column = 3 + 3 * static_cast<int>(i);
       addPrior(column,
-               rotationLog(prediction.bone_rotations[b].conjugate() * pose.bone_rotations[b]),
+               rotationVector(prediction.bone_rotations[b].conjugate() * pose.bone_rotations[b]),
                options.temporal_rotation_sd_rad);
       if (!body.turnsARoot(b))  // a root bone's rotation is the body's heading: free
-        addPrior(column, rotationLog(pose.bone_rotations[b]), options.rest_rotation_sd_rad);
+        addPrior(column, rotationVector(pose.bone_rotations[b]), options.rest_rotation_sd_rad);
     }
     return cost;
   }

@@ -57,7 +57,11 @@ struct PoseSolveOptions {
   // no more than max_step_m.
   double max_step_rad = 0.1;
   double max_step_m = 0.03;
-  ModelSilhouetteOptions silhouette{2, 1.5, 1e-3, true};
+  // The outline at half resolution, front faces only (the model's mesh is closed).
+  ModelSilhouetteOptions silhouette{.mask_downscale = 2,
+                                    .outline_tolerance_px = 1.5,
+                                    .min_depth_m = 1e-3,
+                                    .front_faces_only = true};
   CorrespondenceOptions correspondence;
   void Check() const;  // throws embody::Error naming the first bad field
 };

@@ -3,17 +3,10 @@
 #include <algorithm>
 
 #include "core/error.h"
+#include "core/rotation_vector.h"
+#include "model/rotation.h"
 
 namespace embody {
-namespace {
-
-Eigen::Matrix3d cross(const Eigen::Vector3d& a) {
-  Eigen::Matrix3d m;
-  m << 0, -a.z(), a.y(), a.z(), 0, -a.x(), -a.y(), a.x(), 0;
-  return m;
-}
-
-}  // namespace
 
 std::vector<int> trackedBones(const std::vector<std::string>& bone_names) {
   std::vector<int> bones;
@@ -90,7 +83,7 @@ void SkinnedBody::addCarried(int n, const Eigen::Vector3d& p, double weight,
     const int column = node_column_[a];
     if (column < 0) continue;
     const Eigen::Vector3d c = node_posed_.row(a).transpose();
-    out.middleCols<3>(column) -= weight * cross(p - c) * transforms_[a].linear();
+    out.middleCols<3>(column) -= weight * skew(p - c) * transforms_[a].linear();
   }
 }
 
@@ -125,11 +118,8 @@ void SkinnedBody::applyStep(const Eigen::VectorXd& step, RigPose& pose) const {
                 " bones, the rig has " + std::to_string(rig_.bone_count));
   pose.root_offset_m += step.head<3>();
   for (size_t i = 0; i < tracked_.size(); ++i) {
-    const Eigen::Vector3d d = step.segment<3>(3 + 3 * i);
-    const double angle = d.norm();
-    if (angle == 0) continue;
     Eigen::Quaterniond& q = pose.bone_rotations[tracked_[i]];
-    q = (q * Eigen::Quaterniond(Eigen::AngleAxisd(angle, d / angle))).normalized();
+    q = (q * quaternionExp(0.5 * step.segment<3>(3 + 3 * i))).normalized();
   }
 }
 
