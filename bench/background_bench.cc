@@ -1,7 +1,6 @@
 // The background segmenter (tracker/background.h) on the bundled walk's frames, at the
-// recording's 640x480 and at half that: the mixture model with its morphology, with and
-// without the region clean-up (small regions dropped, holes filled). One frame per
-// iteration, cycling through the first 75 frames (the model keeps learning, as live).
+// recording's 640x480 and at half that: the mixture model with its morphology. One frame
+// per iteration, cycling through the walk's 75 frames (the model keeps learning, as live).
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
@@ -28,7 +27,7 @@ const std::vector<cv::Mat>& walkFrames() {
   return frames;
 }
 
-// Arguments: the frame's width (640 or 320), and the clean-up (1) or not (0).
+// Argument: the frame's width (640 or 320).
 void BM_BackgroundSegment(benchmark::State& state) {
   if (walkFrames().empty()) {
     state.SkipWithError("the bundled walk (recordings/walk_side.json) did not open");
@@ -41,12 +40,7 @@ void BM_BackgroundSegment(benchmark::State& state) {
     cv::resize(f, scaled, cv::Size(width, width * f.rows / f.cols), 0, 0, cv::INTER_AREA);
     frames.push_back(scaled);
   }
-  BackgroundOptions options;
-  if (state.range(1) == 1) {
-    options.min_region_fraction = 0.01;
-    options.fill_holes = true;
-  }
-  auto segmenter = createMixtureSegmenter(options);
+  auto segmenter = createMixtureSegmenter();
   cv::Mat mask;
   size_t i = 0;
   for (auto _ : state) {
@@ -55,8 +49,9 @@ void BM_BackgroundSegment(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_BackgroundSegment)
-    ->ArgsProduct({{640, 320}, {0, 1}})
-    ->ArgNames({"width", "cleanup"})
+    ->Arg(640)
+    ->Arg(320)
+    ->ArgName("width")
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -147,9 +147,6 @@ TEST(Background, OptionsCheckNamesTheField) {
   options = {};
   options.open_px = -1;
   expectThrows(options, "morphology");
-  options = {};
-  options.min_region_fraction = 1;
-  expectThrows(options, "min_region_fraction");
 }
 
 TEST(Background, NoMorphologyKeepsSpeckle) {
@@ -171,33 +168,6 @@ TEST(Background, NoMorphologyKeepsSpeckle) {
   cleaned->apply(speckled, cleaned_mask);
   EXPECT_GE(cv::countNonZero(plain_mask), 30);
   EXPECT_EQ(cv::countNonZero(cleaned_mask), 0);
-}
-
-// A person with a hole the colour of the wall behind (unchanged pixels inside them), and
-// a blob too small to be anyone: with the clean-up on, the hole is filled and the blob
-// dropped; off (the default), both stay.
-TEST(Background, HolesAreFilledAndSmallRegionsDropped) {
-  const cv::Mat scene = background();
-  auto plain = createMixtureSegmenter();
-  BackgroundOptions on;
-  on.min_region_fraction = 0.05;
-  on.fill_holes = true;
-  auto cleaned = createMixtureSegmenter(on);
-  cv::Mat plain_mask, cleaned_mask;
-  learn(*plain, scene, 30, plain_mask);
-  learn(*cleaned, scene, 30, cleaned_mask);
-  const cv::Rect person(40, 20, 50, 80), hole(55, 45, 16, 16), blob(130, 10, 5, 5);
-  cv::Mat frame = scene.clone();
-  cv::rectangle(frame, person, cv::Scalar(20, 200, 240), cv::FILLED);
-  scene(hole).copyTo(frame(hole));  // the wall shows through: no change there
-  cv::rectangle(frame, blob, cv::Scalar(240, 20, 200), cv::FILLED);
-  plain->apply(frame, plain_mask);
-  cleaned->apply(frame, cleaned_mask);
-  EXPECT_LT(fractionSet(plain_mask(hole)), 0.3) << "the model sees no change in the hole";
-  EXPECT_GT(fractionSet(plain_mask(blob)), 0.5);
-  EXPECT_GT(fractionSet(cleaned_mask(hole)), 0.99);
-  EXPECT_EQ(cv::countNonZero(cleaned_mask(blob)), 0);
-  EXPECT_GT(fractionSet(cleaned_mask(person)), 0.99);
 }
 
 }  // namespace
